@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,18 @@ class FlowParameters:
 
     def with_depth(self, A: float) -> "FlowParameters":
         """The same material and inclination at another depth H/d."""
-        return replace(self, A=float(A))
+        return self.at_depth(float(A))
+
+    def at_depth(self, A) -> "FlowParameters":
+        """Like :meth:`with_depth` but A is kept as given (complex step, array of depths).
+
+        A field-for-field copy: ``dataclasses.replace`` costs ~25 µs, which
+        is a third of a compiled residual evaluation in the continuation loop.
+        """
+        new = object.__new__(FlowParameters)
+        new.__dict__.update(self.__dict__)
+        new.__dict__["A"] = A
+        return new
 
 
 def make_flow_parameters(

@@ -36,8 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
+
+from . import banded
 
 CONTINUATION_DEFAULTS = {
     "ds": 0.05,
@@ -95,17 +95,13 @@ class _Bordered:
     """
 
     def __init__(self, ab, bandwidth, Fp, cx, cp):
-        from scipy.linalg.lapack import dgbtrf
-
         lower, upper = bandwidth
         n = ab.shape[1]
         self.n, self.lower, self.upper = n, lower, upper
         self.ab, self.b, self.c, self.d = ab, Fp, cx, float(cp)
-        work = np.zeros((2 * lower + upper + 1, n))
-        work[lower:] = ab
-        self.lu, self.piv, info = dgbtrf(work, lower, upper)
+        self.lu = banded.BandLU(ab, lower, upper)
         self.sparse = None
-        if info != 0:
+        if self.lu.info != 0:
             self.sparse = _SparseBordered(ab, bandwidth, Fp, cx, cp)
             return
         self.v = self._solve_band(Fp)
@@ -114,22 +110,11 @@ class _Bordered:
             self.sparse = _SparseBordered(ab, bandwidth, Fp, cx, cp)
 
     def _solve_band(self, rhs):
-        from scipy.linalg.lapack import dgbtrs
-
-        x, info = dgbtrs(self.lu, self.lower, self.upper, rhs, self.piv)
-        return x
+        return self.lu.solve(rhs)
 
     def _matvec(self, x):
         """F_x x from the band storage."""
-        y = np.zeros_like(x)
-        n, u = self.n, self.upper
-        for k in range(self.ab.shape[0]):
-            off = u - k  # this band row holds J[i, i + off]
-            if off >= 0:
-                y[: n - off] += self.ab[k, off:] * x[off:]
-            else:
-                y[-off:] += self.ab[k, : n + off] * x[: n + off]
-        return y
+        return banded.matvec(self.ab, self.lower, self.upper, x)
 
     def _eliminate(self, f, g):
         w = self._solve_band(f)
@@ -196,6 +181,9 @@ class _SparseBordered:
         data[slot_border] = cx
         data[last:last + n] = Fp
         data[last + n] = cp
+        import scipy.sparse as sp  # only for the rare exactly singular band: not imported otherwise
+        from scipy.sparse.linalg import splu
+
         M = sp.csc_matrix((data, indices, indptr), shape=(n + 1, n + 1))
         self.lu = splu(M, permc_spec="NATURAL")
         self.n = n

@@ -46,8 +46,8 @@ because the Σ equation uses the same average of ν.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from functools import cached_property
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -55,6 +55,7 @@ from ..model import constitutive as c
 from ..model import equations as eq
 from ..model import free_surface
 from ..model.parameters import FlowParameters
+from . import compiled
 
 U, LNT, FLUX, SIGMA, LOGIT = range(5)
 NFIELDS = 5
@@ -142,11 +143,18 @@ def residual(x, grid: Grid, prm: FlowParameters, smoothing: float = 0.0):
 
     ``prm.A`` may be an array with one depth per leading batch row (used to
     differentiate with respect to the depth in the same vectorised call).
+
+    A single real state under the default model options goes to the compiled
+    kernel (:mod:`chutecli.numerics.compiled.box`), which evaluates the same
+    rows; everything else (complex steps, batches, other options) is numpy.
     """
+    kernel = _kernel(x, prm, smoothing)
+    if kernel is not None:
+        return kernel.residual(x, grid, prm)
     u, lnT, G, Sigma, z = split(x)
     if np.ndim(prm.A):
-        prm_node = replace(prm, A=np.asarray(prm.A))
-        prm_cell = replace(prm, A=np.asarray(prm.A)[..., None])
+        prm_node = prm.at_depth(np.asarray(prm.A))
+        prm_cell = prm.at_depth(np.asarray(prm.A)[..., None])
     else:
         prm_node = prm_cell = prm
     A = prm_cell.A
@@ -211,6 +219,51 @@ def residual(x, grid: Grid, prm: FlowParameters, smoothing: float = 0.0):
     out[..., -2] = r_top_flux
     out[..., -1] = r_top_stress
     return out
+
+
+def _kernel(x, prm, smoothing):
+    """The compiled box kernel if it is on and covers this call, else None."""
+    if not compiled.enabled():
+        return None
+    from .compiled import box
+
+    return box if box.supports(x, prm, smoothing) else None
+
+
+_DEPTH_STEP = 1e-30
+
+
+def residual_and_jacobian(x, grid: Grid, prm: FlowParameters, smoothing: float = 0.0, depth_derivative=True):
+    """(F, ∂F/∂x in LAPACK band storage, ∂F/∂ ln A) at a real state ``x``.
+
+    From the compiled kernel's analytic Jacobian where it applies; otherwise
+    by complex steps of :func:`residual`, all in one vectorised call: rows
+    0–9 perturb x (the colouring of :class:`BandedJacobian`) and, if
+    ``depth_derivative``, row 10 perturbs ln A alone (the depth is then an
+    array, one value per row).  Without it the numpy path returns None for
+    ∂F/∂ ln A.
+    """
+    kernel = _kernel(x, prm, smoothing)
+    if kernel is not None:
+        return kernel.residual_and_jacobian(x, grid, prm)
+    jac = banded_jacobian(grid.n_points)
+    seed = jac.seed
+    if not depth_derivative:
+        F, ab = jac.evaluate(x, lambda X: residual(X, grid, prm, smoothing))
+        return F, ab, None
+    X = np.empty((seed.shape[0] + 1, x.size), dtype=complex)
+    X[:-1] = x[None, :] + 1j * jac.STEP * seed
+    X[-1] = x
+    A = np.full(X.shape[0], complex(prm.A))
+    A[-1] = np.exp(np.log(float(prm.A)) + 1j * _DEPTH_STEP)
+    R = residual(X, grid, prm.at_depth(A), smoothing)
+    return R[0].real.copy(), jac.band(R[:-1]), R[-1].imag / _DEPTH_STEP
+
+
+@lru_cache(maxsize=16)
+def banded_jacobian(n_points: int) -> "BandedJacobian":
+    """The (immutable) colouring and band pattern for N points, built once per N."""
+    return BandedJacobian(n_points)
 
 
 class BandedJacobian:

@@ -8,17 +8,12 @@ layers alike.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from ..model import equations as eq
 from ..model import free_surface
 from ..model.parameters import FlowParameters
 from . import discretisation as ds
-
-_STEP = 1e-30
-
 
 class ChuteFamily:
     """Residual, Jacobian and monitored functionals in (x, p = ln H/d)."""
@@ -29,7 +24,6 @@ class ChuteFamily:
         self.prm = prm
         self.grid = grid
         self.smoothing = smoothing
-        self.jac = ds.BandedJacobian(grid.n_points)
         self.n = ds.NFIELDS * grid.n_points
         scale = np.array([1.0, 1.0, 0.0, 0.0, 1.0])
         # Each node counts with its local spacing max(h_left, h_right), so the
@@ -42,26 +36,15 @@ class ChuteFamily:
         self._is_depth_scaled = np.tile(1.0 - scale, grid.n_points) * node
 
     def parameters(self, p) -> FlowParameters:
-        # replace() rather than with_depth(): p may carry a complex step
-        return replace(self.prm, A=np.exp(p))
+        # at_depth() rather than with_depth(): p may carry a complex step
+        return self.prm.at_depth(np.exp(p))
 
     def residual(self, x, p):
         return ds.residual(x, self.grid, self.parameters(p), self.smoothing)
 
     def jacobian(self, x, p):
-        """(F, F_x in band storage, F_p), all by complex steps in one vectorised call.
-
-        Rows 0–9 perturb x (the colouring of BandedJacobian), row 10 perturbs
-        p = ln(H/d) alone; the depth is an array, one value per row.
-        """
-        seed = self.jac.seed
-        X = np.empty((seed.shape[0] + 1, x.size), dtype=complex)
-        X[:-1] = x[None, :] + 1j * self.jac.STEP * seed
-        X[-1] = x
-        A = np.full(X.shape[0], np.exp(p), dtype=complex)
-        A[-1] = np.exp(p + 1j * _STEP)
-        R = ds.residual(X, self.grid, replace(self.prm, A=A), self.smoothing)
-        return R[0].real.copy(), self.jac.band(R[:-1]), R[-1].imag / _STEP
+        """(F, F_x in band storage, F_p) at real (x, p); see :func:`ds.residual_and_jacobian`."""
+        return ds.residual_and_jacobian(x, self.grid, self.parameters(p), self.smoothing)
 
     def weights(self, x, p):
         """Arclength weights: G and Σ grow like H/d, so they are measured relative to it."""

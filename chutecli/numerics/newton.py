@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.linalg import solve_banded
+
+from . import banded
 
 NEWTON_DEFAULTS = {"tol": 1e-10, "maxiter": 60, "max_step": None, "min_damping": 1.0 / 1024}
 
@@ -52,7 +53,7 @@ def newton_step(x, evaluate, bandwidth, max_step=None):
     no unknown moves more than its limit.
     """
     r, ab = evaluate(x)
-    dx = solve_banded(bandwidth, ab, -r, check_finite=False)
+    dx = banded.solve(ab, bandwidth, -r)
     if max_step is not None:
         ratio = np.max(np.abs(dx) / max_step)
         if ratio > 1.0:

@@ -55,9 +55,9 @@ One iteration, from the current (u, T) on Y_i = i h, i = 0 … N−1:
    The 2N × 2N matrix is block lower triangular: the T rows do not involve the
    new u (production and wall slip work use the frozen shear and u_old), and the
    u rows involve the new T only through u_0.  Solving the tridiagonal T block
-   (:func:`scipy.linalg.solve_banded`) and then the bidiagonal u block by
-   forward substitution (a cumulative sum) is therefore exactly Gaussian
-   elimination of the full 2N system, in O(N) work.
+   (:func:`chutecli.numerics.banded.solve`, the banded LU that Newton uses too)
+   and then the bidiagonal u block by forward substitution (a cumulative sum)
+   is therefore exactly Gaussian elimination of the full 2N system, in O(N) work.
 
 3. **Relax**: new = (1 − ω) old + ω solution, ω = 0.2 (the paper's 0.8/0.2).
 
@@ -83,11 +83,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from ..model import constitutive as c
 from ..model import equations as eq
 from ..model.parameters import FlowParameters
+from . import banded
 from . import discretisation as ds
 
 PICARD_DEFAULTS = {"relaxation": 0.2, "tol": 1e-4, "maxiter": 20000}
@@ -205,7 +205,7 @@ def momentum_march(T, prm: FlowParameters, h: float, nu_guess=None, tol=1e-13, m
             ab[0, 1:] = -(dS[1:] + Ah2) * dnu[1:]
             if np.any(ab[1] <= 0.0):
                 break  # the implicit step is not locally monotone: use the bracketed march
-            dz = solve_banded((0, 1), ab, -E, check_finite=False)
+            dz = banded.solve(ab, (0, 1), -E)
             big = np.max(np.abs(dz))
             if big > 2.0:
                 dz *= 2.0 / big
@@ -288,7 +288,7 @@ def _solve_linear(fr: _Frozen, u_old, h):
     ab[2, :-1] = -kh
     rhs = w * fr.prod
     rhs[0] += fr.sqrtT[0] * fr.wall_b * u_old[0] ** 2
-    T_new = solve_banded((1, 1), ab, rhs, check_finite=False)
+    T_new = banded.solve(ab, (1, 1), rhs)
     u0 = fr.slip_a * T_new[0] + fr.slip_b
     g = fr.dudy
     u_new = u0 + np.concatenate([[0.0], np.cumsum(0.5 * h * (g[1:] + g[:-1]))])

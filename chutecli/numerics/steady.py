@@ -39,14 +39,17 @@ class DiscreteProblem:
         self.prm = prm
         self.grid = grid
         self.options = options
-        self.jacobian = ds.BandedJacobian(grid.n_points)
+        self.jacobian = ds.banded_jacobian(grid.n_points)
         self._max_step = max_step(grid.n_points)
 
     def residual(self, x):
         return ds.residual(x, self.grid, self.prm, self.options.lock_smoothing)
 
     def evaluate(self, x):
-        return self.jacobian.evaluate(x, self.residual)
+        """(residual, banded Jacobian) at real x."""
+        F, ab, _ = ds.residual_and_jacobian(x, self.grid, self.prm, self.options.lock_smoothing,
+                                          depth_derivative=False)
+        return F, ab
 
     def solve(self, x0) -> NewtonResult:
         return newton(

@@ -1,0 +1,61 @@
+"""Compiled (numba) kernels for the hot loops, with the numpy code as reference.
+
+The physics lives in :mod:`chutecli.model` as vectorised numpy functions; that
+code is the reference and is always available.  This package mirrors the parts
+that dominate the run time — the RK4 surface scan (:mod:`.scan`) and the box
+residual with its analytic banded Jacobian (:mod:`.box`) — as scalar loops
+compiled by numba, because at the grid sizes of the paper (N = 81–321) the
+numpy versions spend most of their time in per-call overhead, not arithmetic.
+
+The scan kernel covers every option of the numpy scan.  The box kernel covers
+the default model (the force-balance free surface, the exact locking kink);
+anything else there (``lock_smoothing > 0``, the asymptotic surface, complex or
+batched inputs) falls back to numpy automatically.  The tests check kernel
+against numpy to round-off (``tests/test_compiled.py``,
+``tests/test_compiled_scan.py``); the banded LU of :mod:`.band` against LAPACK.
+
+Compiled code is cached on disk (``__pycache__``, numba's ``cache=True``): the
+first run on a machine compiles for a few seconds, later processes load it in
+~0.3 s.  numba keys each cache on the source file of the kernel only, so after
+editing ``scalar.py`` alone, delete ``__pycache__/*.nbi`` and ``*.nbc`` here.
+
+Set the environment variable ``CHUTECLI_KERNELS=numpy`` to use the pure-numpy
+path throughout (the kernels are also skipped when numba is not installed).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+# numba is optional: everything works (more slowly) without it.  It is only
+# looked for here, not imported: importing it costs ~0.5 s and ~50 MB, which a
+# process that never evaluates a kernel (the coordinator of a parallel sweep,
+# a `chute compare` that only reads files) should not pay.
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+_state = {"on": HAVE_NUMBA and os.environ.get("CHUTECLI_KERNELS", "numba").strip().lower() != "numpy"}
+
+
+def enabled() -> bool:
+    """True when the compiled kernels are in use."""
+    return _state["on"]
+
+
+def set_enabled(on: bool) -> bool:
+    """Switch the kernels on or off (tests compare both paths); returns the old setting."""
+    old = _state["on"]
+    _state["on"] = bool(on) and HAVE_NUMBA
+    return old
+
+
+def jit(fn=None, **kw):
+    """numba.njit with the package's settings: cached on disk, IEEE arithmetic
+    (no fastmath, so results match numpy to round-off) and numpy's error model
+    (x/0 gives inf or nan, as in the numpy path, instead of raising)."""
+    import numba
+
+    opts = {"cache": True, "error_model": "numpy", **kw}
+    if fn is None:
+        return lambda f: numba.njit(**opts)(f)
+    return numba.njit(**opts)(fn)

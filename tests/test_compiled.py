@@ -1,0 +1,187 @@
+"""The compiled kernels against the numpy reference they mirror.
+
+Every kernel (numba) must reproduce the numpy path to round-off: the scalar
+constitutive functions, the box residual, its analytic Jacobian and ∂F/∂ ln A
+(against the complex-step Jacobian of the numpy residual, an independent
+evaluation), the banded LU (against LAPACK through scipy), and whole solves.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_banded
+
+import chutecli
+from chutecli.case import apply_overrides
+from chutecli.model import constitutive as c
+from chutecli.model import equations as eq
+from chutecli.numerics import banded, compiled
+from chutecli.numerics import discretisation as ds
+from chutecli.numerics.steady import interpolate_state
+
+pytestmark = pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not installed")
+
+
+@contextmanager
+def kernels(on):
+    old = compiled.set_enabled(on)
+    try:
+        yield
+    finally:
+        compiled.set_enabled(old)
+
+
+NU = np.concatenate([np.geomspace(1e-6, 0.3, 25), np.linspace(0.3, 0.649, 40)])
+
+
+@pytest.mark.parametrize("overrides", [[], ["model.kinetic_pressure=false"], ["model.f4=true"]])
+def test_scalar_constitutive_functions_match_numpy(smooth_case, overrides):
+    from chutecli.numerics.compiled import scalar as s
+
+    case = apply_overrides(smooth_case, overrides) if overrides else smooth_case
+    prm = case.flow_parameters()
+    P = s.pack(prm)
+    nu = NU[NU < prm.nu0]
+    g0 = c.radial_distribution(nu, prm.nu0)
+    ref = {
+        "g0": g0,
+        "dg0": c.radial_distribution_derivative(nu, prm.nu0),
+        "f1": eq.pressure(nu, prm),
+        "df1": eq.pressure_derivative(nu, prm),
+        "f2": c.viscosity_function(nu, prm.eta, prm.nu0, prm.alpha),
+        "f3": c.conductivity_function(nu, prm.eta, prm.nu0),
+        "f4": c.density_gradient_conductivity_function(nu, prm.eta, prm.nu0),
+        "f5": c.dissipation_function(nu, prm.eta, prm.nu0),
+        "Nf": eq.friction(nu, prm),
+        "dNf": eq.friction_derivative(nu, prm),
+    }
+    got = {k: np.empty_like(nu) for k in ref}
+    for i, v in enumerate(nu):
+        g = s.radial_distribution(v, P[s.NU0])
+        got["g0"][i] = g
+        got["dg0"][i] = s.radial_distribution_derivative(v, P[s.NU0])
+        got["f1"][i] = s.pressure(v, g, P)
+        got["df1"][i] = s.pressure_derivative(v, P)
+        got["f2"][i] = s.viscosity(v, g, P)
+        got["f3"][i] = s.conductivity(v, g, P)
+        got["f4"][i] = s.density_gradient_conductivity(v, P)
+        got["f5"][i] = s.dissipation(v, g, P)
+        nf = s.friction(v, P)
+        got["Nf"][i] = nf
+        got["dNf"][i] = s.friction_derivative(v, nf, P)
+    # The kernels take (ν/ν0)^⅓ by pow, numpy by cbrt: one ulp apart, and
+    # g0 = 1/(1 − (ν/ν0)^⅓) amplifies that by ~g0 (≈ 2000 at ν = 0.649).
+    for k in ref:
+        np.testing.assert_allclose(got[k], ref[k], rtol=2e-16 * np.max(ref["g0"]) * 10, atol=0, err_msg=k)
+    # the complex step through the scalar functions gives their ν-derivative
+    h = 1e-30
+    dg0 = np.array([s.radial_distribution(complex(v, h), P[s.NU0]).imag / h for v in nu])
+    np.testing.assert_allclose(dg0, ref["dg0"], rtol=1e-12)
+    on = nu > prm.nu_min
+    dnf = np.array([s.friction(complex(v, h), P).imag / h for v in nu[on]])
+    np.testing.assert_allclose(dnf, ref["dNf"][on], rtol=1e-12)
+
+
+def _states(case, theta, H, n):
+    """Every converged solution at (θ, H/d), and each one perturbed (a non-zero residual)."""
+    sols = chutecli.find_solutions(case, theta_deg=theta, H_over_d=H, grid_points=n)
+    assert sols, "no solution to test at"
+    rng = np.random.default_rng(3)
+    out = []
+    for sol in sols:
+        out.append((sol.parameters, sol.state))
+        out.append((sol.parameters, sol.state * (1.0 + 1e-3 * rng.standard_normal(sol.state.size))))
+    return out
+
+
+CASES = [("smooth", [], 16.0, 20.0), ("smooth", ["model.f4=true"], 16.0, 10.0),
+         ("rough", [], 19.0, 10.0), ("rough", ["model.kinetic_pressure=false"], 19.0, 5.0)]
+
+
+@pytest.mark.parametrize("base, overrides, theta, H", CASES)
+def test_box_kernel_matches_numpy_residual_and_jacobian(smooth_case, rough_case, base, overrides, theta, H):
+    case = smooth_case if base == "smooth" else rough_case
+    case = apply_overrides(case, overrides) if overrides else case
+    for grid in (ds.Grid.uniform(41), ds.Grid.top_clustered(41, 1e-4)):
+        for prm, x0 in _states(case, theta, H, 41):
+            x = interpolate_state(x0, ds.Grid.uniform(41), grid, prm) if grid.n_points != 41 else x0
+            with kernels(False):
+                F_ref = ds.residual(x, grid, prm)
+                _, ab_ref, Fp_ref = ds.residual_and_jacobian(x, grid, prm)
+            with kernels(True):
+                F = ds.residual(x, grid, prm)
+                F2, ab, Fp = ds.residual_and_jacobian(x, grid, prm)
+            scale = np.max(np.abs(F_ref)) + 1e-300
+            np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-12 * max(scale, 1.0))
+            np.testing.assert_array_equal(F, F2)
+            # entrywise, relative to each row's largest entry
+            J_ref = ds.banded_jacobian(grid.n_points).to_dense(ab_ref)
+            J = ds.banded_jacobian(grid.n_points).to_dense(ab)
+            row_scale = np.max(np.abs(J_ref), axis=1, keepdims=True)
+            assert np.max(np.abs(J - J_ref) / row_scale) < 1e-11
+            np.testing.assert_allclose(Fp, Fp_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(Fp_ref)))
+            # nothing is written outside the band's pattern
+            outside = np.ones_like(ab, dtype=bool)
+            pat = ds.banded_jacobian(grid.n_points)
+            outside[pat.band_rows, pat.cols] = False
+            assert np.all(ab[outside] == 0.0)
+
+
+def test_box_kernel_is_skipped_where_it_does_not_apply(smooth_case):
+    from chutecli.numerics.compiled import box
+
+    sol = chutecli.solve(smooth_case, grid_points=21)
+    prm, x = sol.parameters, sol.state
+    assert box.supports(x, prm, 0.0)
+    assert not box.supports(x, prm, 1e-3)                               # rounded locking kink
+    assert not box.supports(x + 0j, prm, 0.0)                           # complex step
+    assert not box.supports(np.stack([x, x]), prm, 0.0)                 # batch
+    assert not box.supports(x, prm.at_depth(np.array([10.0, 20.0])), 0.0)  # batch of depths
+    asym = apply_overrides(smooth_case, ["model.free_surface=\"asymptotic\""]).flow_parameters()
+    assert not box.supports(x, asym, 0.0)
+
+
+def test_band_lu_matches_lapack():
+    rng = np.random.default_rng(7)
+    for n, kl, ku in [(405, 6, 6), (61, 2, 3), (5, 6, 6), (40, 0, 1), (40, 1, 1)]:
+        ab = rng.standard_normal((kl + ku + 1, n))
+        b = rng.standard_normal(n)
+        ref = solve_banded((kl, ku), ab, b)
+        dense = np.zeros((n, n))
+        for i in range(n):
+            for j in range(max(0, i - kl), min(n, i + ku + 1)):
+                dense[i, j] = ab[ku + i - j, j]
+        for on in (True, False):
+            with kernels(on):
+                lu = banded.BandLU(ab, kl, ku)
+                assert lu.info == 0
+                x = lu.solve(b)
+                np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
+                np.testing.assert_allclose(banded.matvec(ab, kl, ku, ref), dense @ ref, rtol=1e-12, atol=1e-12)
+    # a zero pivot is reported as LAPACK does (1-based column), and solve() raises
+    ab = np.zeros((13, 20))
+    ab[6] = 1.0
+    ab[6, 5] = 0.0
+    for on in (True, False):
+        with kernels(on):
+            assert banded.BandLU(ab, 6, 6).info == 6
+            with pytest.raises(np.linalg.LinAlgError):
+                banded.solve(ab, (6, 6), np.ones(20))
+
+
+@pytest.mark.parametrize("base, theta, H", [("smooth", 16.0, 20.0), ("rough", 19.0, 10.0)])
+def test_solutions_are_the_same_with_and_without_kernels(smooth_case, rough_case, base, theta, H):
+    case = smooth_case if base == "smooth" else rough_case
+    found = {}
+    for on in (False, True):
+        with kernels(on):
+            found[on] = chutecli.find_solutions(case, theta_deg=theta, H_over_d=H, grid_points=81)
+    assert len(found[True]) == len(found[False]) >= 1
+    for a, b in zip(found[False], found[True]):
+        assert a.converged and b.converged
+        assert b.holdup == pytest.approx(a.holdup, rel=1e-10)
+        assert b.flow_rate == pytest.approx(a.flow_rate, rel=1e-10)
+        np.testing.assert_allclose(b.state, a.state, rtol=1e-8, atol=1e-10)
