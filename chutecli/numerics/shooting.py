@@ -19,11 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..model import constitutive as c
 from ..model import equations as eq
 from ..model.parameters import FlowParameters
+from . import compiled
 
 #: Default range of ln T*(1) scanned for solutions.  Below about −60 the
 #: surface is so cold that the layer is locked to within round-off of the
@@ -117,6 +117,9 @@ def scan_heights(prm: FlowParameters, n_steps=400):
 def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=False):
     """Shoot from many surface temperatures at once (vectorised RK4).
 
+    The RK4 loop runs in the compiled kernel :func:`.compiled.scan.rk4_scan`
+    when :func:`.compiled.enabled`, else in numpy below (same arithmetic).
+
     Parameters
     ----------
     lnT_top : array_like
@@ -136,6 +139,14 @@ def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=
     """
     y = surface_state(lnT_top, prm)
     heights = scan_heights(prm, n_steps)
+    if compiled.enabled():
+        from .compiled.scan import integrate
+
+        y, paths = integrate(y, prm, heights, smoothing, return_paths)
+        with np.errstate(all="ignore"):
+            mismatch, _ = base_mismatch(y, prm, smoothing)
+        mismatch = np.where(np.isfinite(mismatch), mismatch, np.nan)
+        return (mismatch, paths) if return_paths else mismatch
     paths = [y] if return_paths else None
     with np.errstate(all="ignore"):
         for h in np.diff(heights):
@@ -301,6 +312,8 @@ def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=
         return 250.0 - max(abs(y[1]), 6.0 * abs(y[0]))
 
     runaway.terminal = True
+    from scipy.integrate import solve_ivp  # imported here: ~25 MB that a sweep worker rarely needs
+
     try:
         with np.errstate(all="ignore"):
             sol = solve_ivp(rhs, (1.0, 0.0), y1, method="LSODA", rtol=rtol, atol=atol,

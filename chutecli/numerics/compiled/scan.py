@@ -1,0 +1,149 @@
+"""Compiled fixed-step RK4 surface scan, the kernel behind :func:`chutecli.numerics.shooting.scan`.
+
+:func:`rk4_scan` integrates y = (z, ln T*, G, u*_rel) for M trajectories from
+Y = heights[0] down the given heights with the arithmetic of the numpy code
+(:func:`chutecli.numerics.shooting._derivatives`, RK4 stages and update in the
+same order, no fastmath), so the two agree to the last bit or to round-off.
+A trajectory that leaves the physical range (a non-finite component,
+|z| > 50 or |ln T*| > 300 after a step) is NaN from that step on, as in numpy.
+
+The surface state and the base mismatch stay in numpy (once per scan); only
+the step loop is compiled.  Every option of the numpy path is covered: depth
+per trajectory (batched scans), ``include_f4``, ``kinetic_pressure``, lock
+smoothing ≥ 0, any (non-uniform) heights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from . import jit
+from . import scalar as s
+
+#: Limits of the "bad" rule (kept equal to the numpy code in shooting.scan).
+Z_MAX = 50.0
+LNT_MAX = 300.0
+
+
+@jit
+def derivatives(z, lnT, G, a, P, smoothing):
+    """dy/dY at one state, depth a = A; the scalar form of ``shooting._derivatives``."""
+    nu0 = P[s.NU0]
+    nu = s.volume_fraction_from_logit(z, nu0)
+    T = np.exp(lnT)
+    dnu_dz = nu * (1.0 - nu / nu0)
+    g0, dg0 = s.radial_distribution_real(nu, nu0)
+    f1T = s.pressure(nu, g0, P) * T
+    nf = s.friction_real(nu, P)
+    dstress = s.pressure_derivative_g(nu, g0, dg0, P) * T + s.friction_derivative(nu, nf, P)
+    f3 = s.conductivity(nu, g0, P)
+    sigma = f1T + nf
+    tau_c = s.positive_part(sigma - nf * P[s.FRATIO], f1T, smoothing)
+    if P[s.WITH_F4] != 0.0:
+        f4 = s.density_gradient_conductivity_g(nu, g0, dg0, P)
+    else:
+        f4 = 0.0
+    det = dnu_dz * (dstress * f3 - f1T * f4)
+    dz = (-a * nu * f3 - f1T * G) / det
+    dlnT = (dstress * dnu_dz * G + f4 * dnu_dz * a * nu) / det
+    f2 = s.viscosity(nu, g0, P)
+    f5 = s.dissipation(nu, g0, P)
+    a2 = a * a
+    B = P[s.B]
+    dG = (a2 * f5 - a2 * B * B * (tau_c * tau_c) / (f2 * T * T)) - 1.5 * G * dlnT
+    du = np.sqrt(a * B) * tau_c / (f2 * np.sqrt(T))
+    return dz, dlnT, dG, du
+
+
+@jit
+def rk4_scan(y0, A, heights, P, smoothing, paths):
+    """Fixed-step RK4 from heights[0] down to heights[-1] for M trajectories.
+
+    Parameters
+    ----------
+    y0 : float64 (4, M)
+        (z, ln T*, G, u*_rel) at heights[0].
+    A : float64 (M,)
+        Depth A = H/d of each trajectory.
+    heights : float64 (K+1,)
+        Heights Y of the steps (step j is heights[j+1] − heights[j]).
+    P : float64 vector from :func:`scalar.pack` (its A entry is not used).
+    smoothing : float
+        Lock smoothing ε ≥ 0.
+    paths : float64 (K+1, 4, M), or (0, 4, M) for none
+        Filled with the state at every height when not empty.
+
+    Returns
+    -------
+    y : float64 (4, M), the states at heights[-1] (NaN for bad trajectories).
+    """
+    M = y0.shape[1]
+    K = heights.shape[0] - 1
+    keep = paths.shape[0] > 0
+    out = np.empty((4, M))
+    nan = np.nan
+    for m in range(M):
+        a = A[m]
+        z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
+        if keep:
+            paths[0, 0, m] = z
+            paths[0, 1, m] = lnT
+            paths[0, 2, m] = G
+            paths[0, 3, m] = u
+        alive = True
+        for j in range(K):
+            h = heights[j + 1] - heights[j]
+            hh = 0.5 * h
+            k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing)
+            k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing)
+            k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing)
+            k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing)
+            h6 = h / 6.0
+            z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+            lnT = lnT + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+            G = G + h6 * (k1g + 2.0 * k2g + 2.0 * k3g + k4g)
+            u = u + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+            finite = np.isfinite(z) and np.isfinite(lnT) and np.isfinite(G) and np.isfinite(u)
+            if not finite or abs(z) > Z_MAX or abs(lnT) > LNT_MAX:
+                if keep:
+                    for i in range(j + 1, K + 1):
+                        for c in range(4):
+                            paths[i, c, m] = nan
+                alive = False
+                break
+            if keep:
+                paths[j + 1, 0, m] = z
+                paths[j + 1, 1, m] = lnT
+                paths[j + 1, 2, m] = G
+                paths[j + 1, 3, m] = u
+        if alive:
+            out[0, m], out[1, m], out[2, m], out[3, m] = z, lnT, G, u
+        else:
+            for c in range(4):
+                out[c, m] = nan
+    return out
+
+
+def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
+    """Run :func:`rk4_scan` for a FlowParameters whose A is a scalar or one depth per trajectory.
+
+    ``y0`` has shape (4, ...) as returned by ``shooting.surface_state``.
+    Returns (y at heights[-1], paths or None), shaped like the numpy path.
+    """
+    y0 = np.asarray(y0, float)
+    shape = y0.shape[1:]
+    y = np.ascontiguousarray(y0.reshape(4, -1))
+    M = y.shape[1]
+    # Fresh writable C arrays, so that every call has the one compiled signature.
+    A = np.array(np.broadcast_to(np.asarray(prm.A, float), shape).reshape(M))
+    # The kernel takes the depths from A, not from P (which needs a scalar A).
+    P = np.array(s.pack(replace(prm, A=0.0)))
+    heights = np.ascontiguousarray(heights, dtype=float)
+    paths = np.empty((heights.size if return_paths else 0, 4, M))
+    out = rk4_scan(y, A, heights, P, float(smoothing), paths)
+    out = out.reshape((4,) + shape)
+    if return_paths:
+        return out, paths.reshape((heights.size, 4) + shape)
+    return out, None
