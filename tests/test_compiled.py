@@ -185,3 +185,26 @@ def test_solutions_are_the_same_with_and_without_kernels(smooth_case, rough_case
         assert b.holdup == pytest.approx(a.holdup, rel=1e-10)
         assert b.flow_rate == pytest.approx(a.flow_rate, rel=1e-10)
         np.testing.assert_allclose(b.state, a.state, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("base, theta, H, lnT_top", [("smooth", 18.0, 40.0, 1.8262595609), ("rough", 19.0, 10.0, -2.0),
+                                                     ("rough", 19.0, 60.0, -20.0)])
+def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rough_case, base, theta, H, lnT_top):
+    from chutecli.numerics import shooting
+
+    case = smooth_case if base == "smooth" else rough_case
+    prm = case.flow_parameters(theta_deg=theta, H_over_d=H)
+    shots = {}
+    for on in (False, True):
+        with kernels(on):
+            shots[on] = shooting.shoot(prm, lnT_top)
+    if shots[False] is None:
+        assert shots[True] is None
+        return
+    a, b = shots[False], shots[True]
+    # LSODA is deterministic: the same right-hand side values give the same steps
+    assert b.solution.nfev == a.solution.nfev
+    for name in ("mismatch", "u_slip", "holdup", "flow_rate"):
+        assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-12, abs=1e-300), name
+    Y = np.linspace(0.0, 1.0, 11)
+    np.testing.assert_allclose(np.array(b.at(Y)), np.array(a.at(Y)), rtol=1e-12, atol=1e-14)

@@ -300,13 +300,24 @@ def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=
     y1 = np.concatenate([surface_state(np.array([lnT_top]), prm)[:, 0], [0.0, 0.0]])
 
     calls = [0]
+    if compiled.enabled():
+        # the same right-hand side, compiled (LSODA calls it thousands of times, one state at a time)
+        from .compiled.scan import shooting_parameters, shooting_rhs
 
-    def rhs(Y, y):
-        calls[0] += 1
-        if calls[0] > max_evaluations:
-            raise _Abandoned
-        nu = eq.volume_fraction_from_logit(y[0], prm.nu0)
-        return np.concatenate([_derivatives(y[:4], prm, smoothing), [nu, nu * y[3]]])
+        a, P = shooting_parameters(prm)
+
+        def rhs(Y, y):
+            calls[0] += 1
+            if calls[0] > max_evaluations:
+                raise _Abandoned
+            return shooting_rhs(y, a, P, smoothing)
+    else:
+        def rhs(Y, y):
+            calls[0] += 1
+            if calls[0] > max_evaluations:
+                raise _Abandoned
+            nu = eq.volume_fraction_from_logit(y[0], prm.nu0)
+            return np.concatenate([_derivatives(y[:4], prm, smoothing), [nu, nu * y[3]]])
 
     def runaway(Y, y):
         return 250.0 - max(abs(y[1]), 6.0 * abs(y[0]))

@@ -147,3 +147,27 @@ def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
     if return_paths:
         return out, paths.reshape((heights.size, 4) + shape)
     return out, None
+
+
+@jit
+def shooting_rhs(y, a, P, smoothing):
+    """The right-hand side of ``shooting.shoot``: (dz, d lnT, dG, du_rel, ν, ν u_rel) at one state.
+
+    The first four are :func:`derivatives`; the last two integrate the holdup
+    and flow-rate quadratures along with the profile.
+    """
+    dz, dlnT, dG, du = derivatives(y[0], y[1], y[2], a, P, smoothing)
+    nu = s.volume_fraction_from_logit(y[0], P[s.NU0])
+    out = np.empty(6)
+    out[0] = dz
+    out[1] = dlnT
+    out[2] = dG
+    out[3] = du
+    out[4] = nu
+    out[5] = nu * y[3]
+    return out
+
+
+def shooting_parameters(prm):
+    """(a, P) for :func:`shooting_rhs` from a FlowParameters with a scalar depth."""
+    return float(prm.A), np.array(s.pack(prm.at_depth(0.0)))
