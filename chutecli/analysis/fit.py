@@ -206,7 +206,10 @@ class Fitter:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"))
+            from ..numerics.compiled import one_thread_per_process
+
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=one_thread_per_process)
         return self
 
     def __exit__(self, *exc):

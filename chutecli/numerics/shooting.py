@@ -72,7 +72,15 @@ def surface_state(lnT_top, prm: FlowParameters):
     from ..model.free_surface import condition
 
     lnT_top = np.asarray(lnT_top, float)
-    nu1, G1 = condition(prm).surface_values(np.exp(lnT_top), prm)
+    if compiled.enabled() and prm.free_surface == "force-balance":
+        # ForceBalance.surface_values, compiled: its vectorised root-finding is a third of a cold solve
+        from .compiled.scan import surface_parameters, surface_volume_fractions
+
+        T = np.ascontiguousarray(np.exp(lnT_top), dtype=float).reshape(-1)
+        nu1 = surface_volume_fractions(T, surface_parameters(prm)).reshape(lnT_top.shape)
+        G1 = np.zeros_like(nu1)
+    else:
+        nu1, G1 = condition(prm).surface_values(np.exp(lnT_top), prm)
     z1 = eq.logit_from_volume_fraction(nu1, prm.nu0)
     return np.stack([z1, lnT_top, G1, np.zeros_like(lnT_top)])
 

@@ -59,3 +59,20 @@ def jit(fn=None, **kw):
     if fn is None:
         return lambda f: numba.njit(**opts)(f)
     return numba.njit(**opts)(fn)
+
+
+def one_thread_per_process() -> None:
+    """Initializer for worker processes: kernels run on one thread each.
+
+    The RK4 scan runs its trajectories in parallel threads (a cold solve uses
+    both cores); when the work is already spread over one process per core
+    (``--jobs``), more threads would only compete for the same cores.
+    """
+    import sys
+
+    if "numba" in sys.modules:
+        import numba
+
+        numba.set_num_threads(1)
+    else:
+        os.environ["NUMBA_NUM_THREADS"] = "1"

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from numba import prange
 
 from . import jit
 from . import scalar as s
@@ -57,7 +58,7 @@ def derivatives(z, lnT, G, a, P, smoothing):
     return dz, dlnT, dG, du
 
 
-@jit
+@jit(parallel=True)
 def rk4_scan(y0, A, heights, P, smoothing, paths):
     """Fixed-step RK4 from heights[0] down to heights[-1] for M trajectories.
 
@@ -84,7 +85,7 @@ def rk4_scan(y0, A, heights, P, smoothing, paths):
     keep = paths.shape[0] > 0
     out = np.empty((4, M))
     nan = np.nan
-    for m in range(M):
+    for m in prange(M):
         a = A[m]
         z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
         if keep:
@@ -170,4 +171,65 @@ def shooting_rhs(y, a, P, smoothing):
 
 def shooting_parameters(prm):
     """(a, P) for :func:`shooting_rhs` from a FlowParameters with a scalar depth."""
-    return float(prm.A), np.array(s.pack(prm.at_depth(0.0)))
+    return float(prm.A), surface_parameters(prm)
+
+
+def surface_parameters(prm):
+    """The parameter vector with A unused (A only enters the kernels as an argument), writable."""
+    return np.array(s.pack(prm.at_depth(0.0)))
+
+
+@jit(inline="always")
+def _surface_equation(z, T, P):
+    """(f, df/dz) of ``equations.surface_volume_fraction``, the same operations in the same order."""
+    nu0 = P[s.NU0]
+    nu = s.volume_fraction_from_logit(z, nu0)
+    g0, dg0 = s.radial_distribution_real(nu, nu0)
+    nf = s.friction_real(nu, P)
+    stress = s.pressure(nu, g0, P) * T + nf
+    r = np.cbrt(nu / nu0)
+    f = np.log(stress) - np.log(SURFACE_LAYER * r * r)
+    dnu = nu * (1.0 - nu / nu0)
+    dstress = s.pressure_derivative_g(nu, g0, dg0, P) * T + s.friction_derivative(nu, nf, P)
+    return f, dstress * dnu / stress - (2.0 / 3.0) * (1.0 - nu / nu0)
+
+
+@jit
+def surface_volume_fractions(T_top, P):
+    """ν(1) for each T*(1) under the force-balance surface: ``equations.surface_volume_fraction``.
+
+    The non-zero root of f1(ν) T* + N_f*(ν) = (π/6)(ν/ν0)^{2/3}, (3.11) with
+    (3.7), by the same safeguarded Newton iteration in z = logit ν, run in
+    lockstep over all values until every one has converged, exactly as the
+    vectorised numpy code does (so the two agree to the last bit).
+    """
+    M = T_top.size
+    lo = np.full(M, -45.0)
+    hi = np.full(M, 30.0)
+    z = np.zeros(M)
+    z_new = np.empty(M)
+    for _ in range(80):
+        converged = True
+        for m in range(M):
+            f, df = _surface_equation(z[m], T_top[m], P)
+            if f < 0.0:
+                lo[m] = z[m]
+            if f >= 0.0:
+                hi[m] = z[m]
+            zn = z[m] - f / df
+            if not np.isfinite(zn) or zn <= lo[m] or zn >= hi[m]:
+                zn = 0.5 * (lo[m] + hi[m])
+            if not abs(zn - z[m]) < 1e-13 * (1.0 + abs(z[m])):
+                converged = False
+            z_new[m] = zn
+        if converged:
+            z[:] = z_new
+            break
+        z[:] = z_new
+    out = np.empty(M)
+    for m in range(M):
+        out[m] = s.volume_fraction_from_logit(z[m], P[s.NU0])
+    return out
+
+
+SURFACE_LAYER = np.pi / 6.0
