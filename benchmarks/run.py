@@ -53,6 +53,7 @@ from chutecli.output.files import _jsonable  # noqa: E402  (the JSON conventions
 from chutecli import api  # noqa: E402
 from chutecli.analysis.branches import stability_from_slopes  # noqa: E402
 from chutecli.model import equations as eq  # noqa: E402
+from chutecli.numerics import compiled  # noqa: E402
 from chutecli.numerics import discretisation as ds  # noqa: E402
 from chutecli.numerics import picard as pc  # noqa: E402
 from chutecli.numerics import shooting  # noqa: E402
@@ -266,12 +267,14 @@ def section0(opts):
     u, lnT, G, z, _ = loose_guess(prm, grid)
     problem = DiscreteProblem(prm, grid, NewtonOptions(tol=case.numerics.tolerance))
     x = problem.solve(state_from_profiles(prm, u, lnT, G, z)).x
-    from scipy.linalg import solve_banded
+    from chutecli.numerics import banded
     r, ab = problem.evaluate(x)
+    how = "analytic, compiled kernel" if compiled.enabled() else "complex step of the numpy residual, 10 colours"
+    lu = "compiled band LU" if compiled.enabled() else "LAPACK dgbtrf/dgbtrs via scipy"
     pieces = {
         "residual (real, one evaluation)": lambda: problem.residual(x),
-        "residual + banded Jacobian (complex step, 10 colours)": lambda: problem.evaluate(x),
-        "banded LU solve (scipy solve_banded, 5N unknowns)": lambda: solve_banded(ds.BANDWIDTH, ab, -r, check_finite=False),
+        f"residual + banded Jacobian ({how})": lambda: problem.evaluate(x),
+        f"banded LU factor + solve ({lu}, 5N unknowns)": lambda: banded.solve(ab, ds.BANDWIDTH, -r),
     }
     res["newton_iteration_pieces_N81"] = {}
     for name, fn in pieces.items():
@@ -286,7 +289,7 @@ def section0(opts):
     fam = ChuteFamily(prm, grid)
     p = math.log(prm.A)
     ts, _ = time_repeats(lambda: fam.jacobian(x, p), opts.micro_repeats)
-    res["warm_step_pieces_N81"] = {"ChuteFamily.jacobian (F, F_x, F_p by complex step)": stats(ts)}
+    res["warm_step_pieces_N81"] = {"ChuteFamily.jacobian (F, F_x, F_p)": stats(ts)}
     rows.append(["  of which per corrector iteration: ChuteFamily.jacobian", ms(np.median(ts)), len(ts), ""])
     ts, _ = time_repeats(lambda: fam.residual(x, p), opts.micro_repeats)
     res["warm_step_pieces_N81"]["ChuteFamily.residual"] = stats(ts)
@@ -748,14 +751,28 @@ def _cmdline(pid):
         return ""
 
 
+def _pss_kb(pid):
+    """Proportional set size: private pages plus each shared page divided by its sharers."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 class TreeMemoryMonitor(threading.Thread):
-    """Poll /proc for a process tree: per-process peak RSS (VmHWM) and the peak of the summed RSS."""
+    """Poll /proc for a process tree: per-process peak RSS (VmHWM), the peak of the summed RSS,
+    and the peak of the summed PSS (shared library pages counted once over the processes)."""
 
     def __init__(self, root_pid, interval=0.02):
         super().__init__(daemon=True)
         self.root, self.interval = root_pid, interval
         self.peaks, self.names = {}, {}
         self.peak_total_kb = 0
+        self.peak_pss_kb = 0
         self.stop_flag = threading.Event()
 
     def run(self):
@@ -767,9 +784,11 @@ class TreeMemoryMonitor(threading.Thread):
                 tree.append(p)
                 todo.extend(kids.get(p, []))
             total = 0
+            pss = 0
             for p in tree:
                 hwm = _status_kb(p, "VmHWM")
                 rss = _status_kb(p, "VmRSS")
+                pss += _pss_kb(p) or 0
                 if hwm is not None:
                     self.peaks[p] = max(self.peaks.get(p, 0), hwm)
                     if p not in self.names:
@@ -777,6 +796,7 @@ class TreeMemoryMonitor(threading.Thread):
                 if rss is not None:
                     total += rss
             self.peak_total_kb = max(self.peak_total_kb, total)
+            self.peak_pss_kb = max(self.peak_pss_kb, pss)
             self.stop_flag.wait(self.interval)
 
 
@@ -819,6 +839,7 @@ def run_sweep(jobs, thetas="15:18:0.5"):
     res["sum_of_process_peaks_mb"] = sum(p["peak_rss_mb"] for p in procs)
     res["max_process_peak_mb"] = max((p["peak_rss_mb"] for p in procs), default=None)
     res["peak_simultaneous_total_mb"] = mon.peak_total_kb / 1024
+    res["peak_simultaneous_pss_mb"] = mon.peak_pss_kb / 1024
     # per-inclination compute time, from the sweep's own records
     per = {}
     for f in sorted((out_dir / "out" / "inclinations").glob("theta-*/result.json")):
@@ -904,13 +925,17 @@ def section5(sweeps):
         procs = "; ".join(f"{p['role']} {p['peak_rss_mb']:.0f} MB" for p in r["processes"])
         rows.append([k.replace("jobs", "--jobs "), fmt(r["max_process_peak_mb"], ".0f") + " MB",
                      fmt((r.get("gnu_time") or {}).get("max_rss_mb"), ".0f") + " MB",
-                     f"{r['sum_of_process_peaks_mb']:.0f} MB", f"{r['peak_simultaneous_total_mb']:.0f} MB", procs])
+                     f"{r['sum_of_process_peaks_mb']:.0f} MB", f"{r['peak_simultaneous_total_mb']:.0f} MB",
+                     f"{r['peak_simultaneous_pss_mb']:.0f} MB", procs])
         out[k] = {"max_process_peak_mb": r["max_process_peak_mb"],
                   "gnu_time_max_rss_mb": (r.get("gnu_time") or {}).get("max_rss_mb"),
                   "sum_of_process_peaks_mb": r["sum_of_process_peaks_mb"],
-                  "peak_simultaneous_total_mb": r["peak_simultaneous_total_mb"], "processes": r["processes"]}
+                  "peak_simultaneous_total_mb": r["peak_simultaneous_total_mb"],
+                  "peak_simultaneous_pss_mb": r["peak_simultaneous_pss_mb"], "processes": r["processes"]}
     log(table(["run", "max per process", "GNU time maxrss", "sum of peaks", "peak Σ RSS (sampled)",
-               "per process (VmHWM)"], rows))
+               "peak Σ PSS (sampled)", "per process (VmHWM)"], rows))
+    log("  RSS counts the pages of shared libraries (numpy, scipy, LLVM) once per process; PSS divides each "
+        "shared page among the processes that map it, so the summed PSS is the physical memory of the tree.")
     return out
 
 
@@ -1081,8 +1106,11 @@ def verdicts(res):
             f"{j1['max_process_peak_mb']:.0f} MB", j1["max_process_peak_mb"] <= lim)
         add("peak memory of the sweep, --jobs 2 (main + 2 workers)", "≤ 300 MB",
             f"{j2['max_process_peak_mb']:.0f} MB largest process; {j2['sum_of_process_peaks_mb']:.0f} MB summed "
-            f"over the processes (sampled simultaneous peak {j2['peak_simultaneous_total_mb']:.0f} MB)",
-            j2["sum_of_process_peaks_mb"] <= lim, "judged on the sum over the processes")
+            f"over the processes (sampled simultaneous peak {j2['peak_simultaneous_total_mb']:.0f} MB RSS, "
+            f"{j2['peak_simultaneous_pss_mb']:.0f} MB PSS)",
+            j2["sum_of_process_peaks_mb"] <= lim,
+            "judged, as before, on the sum of the per-process RSS peaks (shared libraries counted per process); "
+            "the summed PSS is the physical memory")
     return out
 
 
@@ -1095,6 +1123,11 @@ def environment():
         env["scipy"] = scipy.__version__
     except ImportError:
         pass
+    try:
+        import numba
+        env["numba"] = numba.__version__
+    except ImportError:
+        env["numba"] = None
     try:
         with open("/proc/cpuinfo") as f:
             m = re.search(r"model name\s*:\s*(.*)", f.read())
@@ -1111,7 +1144,8 @@ def environment():
 
 DEFINITIONS = {
     "cold solve": "chutecli.solve(case) from nothing: the surface-temperature scan (145 surface temperatures, "
-                  "400 RK4 steps each, refined in gaps) that finds every solution at this depth, Newton from each "
+                  "400 RK4 steps each, refined in gaps; with the kernels its trajectories run on numba's threads, "
+                  "both cores here) that finds every solution at this depth, Newton from each "
                   "bracket, choice of the loose one. Default case: smooth, 16°, H/d = 20, N = 161.",
     "Newton from the scan guess": "DiscreteProblem.solve(x0) with x0 the scan bracket profile of the loose solution "
                                   "(what a cold solve costs after the scan), tol 1e-10.",
@@ -1142,6 +1176,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="smoke run: fewer repeats and depths, no sweep")
     ap.add_argument("--out", type=Path, default=None,
                     help="results file (default benchmarks/results.json, --quick: benchmarks/results-quick.json)")
+    ap.add_argument("--kernels", choices=("numba", "numpy"), default="numba",
+                    help="numba: the compiled kernels (the default of the package); numpy: the pure-numpy path, "
+                         "as with CHUTECLI_KERNELS=numpy (also passed to the sweep subprocesses)")
     ap.add_argument("--sections", default=None,
                     help="comma list of sections to run, e.g. 0,1,4 (default: all; --quick skips 3 and 5)")
     opts = ap.parse_args(argv)
@@ -1160,12 +1197,20 @@ def main(argv=None):
     opts.profile_warm_repeats = 100 if q else 300
     sections = set(opts.sections.split(",")) if opts.sections else (
         {"0", "1", "2", "4", "6"} if q else {"0", "1", "2", "3", "4", "5", "6"})
-    out_path = opts.out or (HERE / ("results-quick.json" if q else "results.json"))
+    suffix = "" if opts.kernels == "numba" else "-numpy"
+    out_path = opts.out or (HERE / (f"results-quick{suffix}.json" if q else f"results{suffix}.json"))
+    os.environ["CHUTECLI_KERNELS"] = opts.kernels
+    compiled.set_enabled(opts.kernels == "numba")
+    if opts.kernels == "numba" and not compiled.enabled():
+        log("numba is not installed: cannot benchmark the compiled kernels (use --kernels numpy)")
+        return 2
 
     t_start = time.perf_counter()
     env = environment()
-    log(f"chutecli benchmark ({'quick' if q else 'full'}) — {env.get('cpu')} × {env['cpu_count']}, Python "
-        f"{env['python']}, numpy {env['numpy']}, scipy {env.get('scipy')}, load average {env.get('loadavg_at_start')}")
+    env["kernels"] = opts.kernels
+    log(f"chutecli benchmark ({'quick' if q else 'full'}, kernels: {opts.kernels}) — {env.get('cpu')} × "
+        f"{env['cpu_count']}, Python {env['python']}, numpy {env['numpy']}, scipy {env.get('scipy')}, numba "
+        f"{env.get('numba')}, load average {env.get('loadavg_at_start')}")
     res = {"mode": "quick" if q else "full", "environment": env, "definitions": DEFINITIONS, "targets": TARGETS}
     if "0" in sections:
         res["section0"] = section0(opts)
