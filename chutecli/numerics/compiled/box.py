@@ -221,11 +221,16 @@ def box(x, h, w, P, jac, F, ab, Fp):
         Fp[5 * N - 1] = 0.0
 
 
+_REAL_SCALARS = (float, int, np.floating, np.integer)
+
+
 def supports(x, prm, smoothing) -> bool:
-    """Whether the kernel applies: one real state, a scalar depth, the default model options."""
-    return (smoothing == 0.0 and prm.free_surface == "force-balance" and isinstance(x, np.ndarray)
-            and x.ndim == 1 and x.dtype == np.float64 and np.ndim(prm.A) == 0
-            and not isinstance(prm.A, complex) and not np.iscomplexobj(prm.A))
+    """Whether the kernel applies: one real state, a real scalar depth, the default model options.
+
+    Called before every residual, so it sticks to cheap type tests.
+    """
+    return (smoothing == 0.0 and prm.free_surface == "force-balance" and type(x) is np.ndarray
+            and x.ndim == 1 and x.dtype == np.float64 and isinstance(prm.A, _REAL_SCALARS))
 
 
 def residual(x, grid, prm):
