@@ -92,40 +92,46 @@ def _states(case, theta, H, n):
     rng = np.random.default_rng(3)
     out = []
     for sol in sols:
-        out.append((sol.parameters, sol.state))
-        out.append((sol.parameters, sol.state * (1.0 + 1e-3 * rng.standard_normal(sol.state.size))))
+        grid = ds.Grid(np.asarray(sol.Y, float))
+        out.append((sol.parameters, sol.state, grid))
+        out.append((sol.parameters, sol.state * (1.0 + 1e-3 * rng.standard_normal(sol.state.size)), grid))
     return out
 
 
 CASES = [("smooth", [], 16.0, 20.0), ("smooth", ["model.f4=true"], 16.0, 10.0),
-         ("rough", [], 19.0, 10.0), ("rough", ["model.kinetic_pressure=false"], 19.0, 5.0)]
+         ("rough", [], 19.0, 10.0), ("rough", ["model.kinetic_pressure=false"], 19.0, 5.0),
+         ("smooth", ['model.free_surface="asymptotic"'], 16.0, 10.0)]
 
 
 @pytest.mark.parametrize("base, overrides, theta, H", CASES)
 def test_box_kernel_matches_numpy_residual_and_jacobian(smooth_case, rough_case, base, overrides, theta, H):
     case = smooth_case if base == "smooth" else rough_case
     case = apply_overrides(case, overrides) if overrides else case
-    for grid in (ds.Grid.uniform(41), ds.Grid.top_clustered(41, 1e-4)):
-        for prm, x0 in _states(case, theta, H, 41):
-            x = interpolate_state(x0, ds.Grid.uniform(41), grid, prm) if grid.n_points != 41 else x0
+    states = _states(case, theta, H, 41)
+    for grid in (None, ds.Grid.uniform(41), ds.Grid.top_clustered(41, 1e-4)):
+        for prm, x0, own in states:
+            # on the solution's own grid, and carried to a uniform and a top-clustered one
+            x = x0 if grid is None else interpolate_state(x0, own, grid, prm)
+            g = own if grid is None else grid
             with kernels(False):
-                F_ref = ds.residual(x, grid, prm)
-                _, ab_ref, Fp_ref = ds.residual_and_jacobian(x, grid, prm)
+                F_ref = ds.residual(x, g, prm)
+                _, ab_ref, Fp_ref = ds.residual_and_jacobian(x, g, prm)
             with kernels(True):
-                F = ds.residual(x, grid, prm)
-                F2, ab, Fp = ds.residual_and_jacobian(x, grid, prm)
+                F = ds.residual(x, g, prm)
+                F2, ab, Fp = ds.residual_and_jacobian(x, g, prm)
             scale = np.max(np.abs(F_ref)) + 1e-300
             np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-12 * max(scale, 1.0))
-            np.testing.assert_array_equal(F, F2)
+            # the top rows of a numpy condition: real evaluation vs the real part of the complex step
+            np.testing.assert_allclose(F, F2, rtol=0, atol=1e-14 * max(scale, 1.0))
             # entrywise, relative to each row's largest entry
-            J_ref = ds.banded_jacobian(grid.n_points).to_dense(ab_ref)
-            J = ds.banded_jacobian(grid.n_points).to_dense(ab)
+            J_ref = ds.banded_jacobian(g.n_points).to_dense(ab_ref)
+            J = ds.banded_jacobian(g.n_points).to_dense(ab)
             row_scale = np.max(np.abs(J_ref), axis=1, keepdims=True)
             assert np.max(np.abs(J - J_ref) / row_scale) < 1e-11
             np.testing.assert_allclose(Fp, Fp_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(Fp_ref)))
             # nothing is written outside the band's pattern
             outside = np.ones_like(ab, dtype=bool)
-            pat = ds.banded_jacobian(grid.n_points)
+            pat = ds.banded_jacobian(g.n_points)
             outside[pat.band_rows, pat.cols] = False
             assert np.all(ab[outside] == 0.0)
 
@@ -141,7 +147,7 @@ def test_box_kernel_is_skipped_where_it_does_not_apply(smooth_case):
     assert not box.supports(np.stack([x, x]), prm, 0.0)                 # batch
     assert not box.supports(x, prm.at_depth(np.array([10.0, 20.0])), 0.0)  # batch of depths
     asym = apply_overrides(smooth_case, ["model.free_surface=\"asymptotic\""]).flow_parameters()
-    assert not box.supports(x, asym, 0.0)
+    assert box.supports(x, asym, 0.0)  # its two top rows come from the numpy condition
 
 
 def test_band_lu_matches_lapack():

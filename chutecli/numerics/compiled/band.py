@@ -10,7 +10,6 @@ these loops avoid it.  ``tests/test_compiled.py`` checks them against scipy.
 
 from __future__ import annotations
 
-import numpy as np
 
 from . import jit
 

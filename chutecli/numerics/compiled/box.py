@@ -15,9 +15,11 @@ evaluation each, exact to round-off), so no derivative of table 1 is typed
 by hand; the chain rule above them is written out below and checked against
 the complex-step Jacobian of the numpy residual in ``tests/test_compiled.py``.
 
-Supported: the force-balance free surface and the exact locking kink
-(``lock_smoothing = 0``), either f1 variant, with or without f4.  Other
-options use the numpy path.
+Supported: the exact locking kink (``lock_smoothing = 0``), either f1
+variant, with or without f4, and every free-surface condition — the
+force-balance rows are compiled, any other condition's two rows come from
+its numpy ``top_residuals`` (:func:`_top_rows`).  A rounded kink uses the
+numpy path.
 """
 
 from __future__ import annotations
@@ -225,17 +227,19 @@ _REAL_SCALARS = (float, int, np.floating, np.integer)
 
 
 def supports(x, prm, smoothing) -> bool:
-    """Whether the kernel applies: one real state, a real scalar depth, the default model options.
+    """Whether the kernel applies: one real state, a real scalar depth, the exact locking kink.
 
     Called before every residual, so it sticks to cheap type tests.
     """
-    return (smoothing == 0.0 and prm.free_surface == "force-balance" and type(x) is np.ndarray
-            and x.ndim == 1 and x.dtype == np.float64 and isinstance(prm.A, _REAL_SCALARS))
+    return (smoothing == 0.0 and type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64
+            and isinstance(prm.A, _REAL_SCALARS))
 
 
 def residual(x, grid, prm):
     F = np.empty(x.size)
     box(x, grid.h, grid.cell_weight, s.pack(prm), False, F, _EMPTY2, _EMPTY1)
+    if prm.free_surface != "force-balance":
+        F[-2:] = _top_rows(x, prm, jacobian=False)
     return F
 
 
@@ -246,7 +250,42 @@ def residual_and_jacobian(x, grid, prm):
     ab = np.empty((2 * UPPER + 1, n))
     Fp = np.empty(n)
     box(x, grid.h, grid.cell_weight, s.pack(prm), True, F, ab, Fp)
+    if prm.free_surface != "force-balance":
+        r, dr_dx, dr_dp = _top_rows(x, prm, jacobian=True)
+        F[-2:] = r
+        Fp[-2:] = dr_dp
+        cols = np.arange(n - 5, n)
+        for k, row in enumerate((n - 2, n - 1)):
+            ab[UPPER + row - cols, cols] = dr_dx[k]
     return F, ab, Fp
+
+
+def _top_rows(x, prm, jacobian):
+    """The two free-surface rows of any condition in :mod:`chutecli.model.free_surface`.
+
+    The kernel has the force-balance rows built in; any other condition is
+    evaluated from its numpy ``top_residuals`` — one node, so the cost is a
+    few dozen small numpy calls — with its derivatives with respect to the
+    top node's five unknowns and ln A by complex steps in one vectorised
+    call.  A new condition thus needs no kernel code.
+    """
+    from ...model import free_surface
+    from ...model.equations import volume_fraction_from_logit
+
+    top = x[-5:]
+    cond = free_surface.condition(prm)
+    if not jacobian:
+        _, lnT, G, Sg, z = top
+        r = cond.top_residuals(volume_fraction_from_logit(z, prm.nu0), np.exp(lnT), G, Sg, prm)
+        return np.array([float(np.real(r[0])), float(np.real(r[1]))])
+    X = np.repeat(top[None, :].astype(complex), 6, axis=0)
+    X[np.arange(5), np.arange(5)] += 1j * STEP
+    A = np.full(6, complex(prm.A))
+    A[5] = np.exp(np.log(float(prm.A)) + 1j * STEP)
+    _, lnT, G, Sg, z = X.T
+    r0, r1 = cond.top_residuals(volume_fraction_from_logit(z, prm.nu0), np.exp(lnT), G, Sg, prm.at_depth(A))
+    R = np.stack([np.broadcast_to(r0, (6,)), np.broadcast_to(r1, (6,))])
+    return R[:, 5].real.copy(), R[:, :5].imag / STEP, R[:, 5].imag / STEP
 
 
 _EMPTY1 = np.empty(0)
