@@ -125,7 +125,7 @@ def states_at_levels(case, theta_deg, name, targets, hd_range, grid_points, stab
     -------
     dict target → list of dicts with keys ``branch, curve, stable, m_T_star,
     mdot_star, H_over_d, nu_mean, regime, solution`` (a Solution), sorted by
-    m_T* then ṁ*.
+    the functional that is not ``name`` (ṁ* at a hold-up, m_T* at a flow rate).
     """
     from ..numerics.continuation import Continuation
     from ..numerics.family import ChuteFamily
@@ -147,5 +147,9 @@ def states_at_levels(case, theta_deg, name, targets, hd_range, grid_points, stab
                           "m_T_star": pt.values["holdup"], "mdot_star": pt.values["flow_rate"],
                           "H_over_d": float(np.exp(pt.p)), "nu_mean": sol.nu_mean, "regime": sol.regime,
                           "solution": sol})
-        out[target] = sorted(found, key=lambda r: (r["m_T_star"], r["mdot_star"]))
+        # Order by the functional that is not fixed: the fixed one is equal to the
+        # target in every state up to the locating tolerance, so sorting by it
+        # would let round-off decide the order.
+        free, fixed = ("mdot_star", "m_T_star") if name == "holdup" else ("m_T_star", "mdot_star")
+        out[target] = sorted(found, key=lambda r: (r[free], r[fixed]))
     return out
