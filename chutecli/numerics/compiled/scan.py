@@ -18,19 +18,34 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from numba import prange
 
 from . import jit
 from . import scalar as s
+
+#: Scalar functions are inlined into the kernels, and numba keys its on-disk cache
+#: on this file alone: this digest of scalar.py (checked by tests/test_compiled.py)
+#: makes this file change, and so the cache go stale, whenever scalar.py does.
+SCALAR_SOURCE_SHA256 = "a46b60e17e488e76bcea034bb59a6b92b9a30f58915ebedceae4737e19b7ee6c"
 
 #: Limits of the "bad" rule (kept equal to the numpy code in shooting.scan).
 Z_MAX = 50.0
 LNT_MAX = 300.0
 
 
+@jit(inline="always")
+def depth_constants(a, P):
+    """(A², √(A B), B²): the per-trajectory factors of :func:`derivatives`, computed once."""
+    B = P[s.B]
+    return a * a, np.sqrt(a * B), B * B
+
+
 @jit
-def derivatives(z, lnT, G, a, P, smoothing):
-    """dy/dY at one state, depth a = A; the scalar form of ``shooting._derivatives``."""
+def derivatives(z, lnT, G, a, P, smoothing, consts):
+    """dy/dY at one state, depth a = A; the scalar form of ``shooting._derivatives``.
+
+    ``consts`` = :func:`depth_constants` (a, P): the same products the numpy
+    code forms, taken once per trajectory instead of at every stage.
+    """
     nu0 = P[s.NU0]
     nu = s.volume_fraction_from_logit(z, nu0)
     T = np.exp(lnT)
@@ -51,14 +66,13 @@ def derivatives(z, lnT, G, a, P, smoothing):
     dlnT = (dstress * dnu_dz * G + f4 * dnu_dz * a * nu) / det
     f2 = s.viscosity(nu, g0, P)
     f5 = s.dissipation(nu, g0, P)
-    a2 = a * a
-    B = P[s.B]
-    dG = (a2 * f5 - a2 * B * B * (tau_c * tau_c) / (f2 * T * T)) - 1.5 * G * dlnT
-    du = np.sqrt(a * B) * tau_c / (f2 * np.sqrt(T))
+    a2, sab, b2 = consts
+    dG = (a2 * f5 - a2 * b2 * (tau_c * tau_c) / (f2 * T * T)) - 1.5 * G * dlnT
+    du = sab * tau_c / (f2 * np.sqrt(T))
     return dz, dlnT, dG, du
 
 
-@jit(parallel=True)
+@jit
 def rk4_scan(y0, A, heights, P, smoothing, paths):
     """Fixed-step RK4 from heights[0] down to heights[-1] for M trajectories.
 
@@ -85,8 +99,9 @@ def rk4_scan(y0, A, heights, P, smoothing, paths):
     keep = paths.shape[0] > 0
     out = np.empty((4, M))
     nan = np.nan
-    for m in prange(M):
+    for m in range(M):
         a = A[m]
+        consts = depth_constants(a, P)
         z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
         if keep:
             paths[0, 0, m] = z
@@ -97,10 +112,10 @@ def rk4_scan(y0, A, heights, P, smoothing, paths):
         for j in range(K):
             h = heights[j + 1] - heights[j]
             hh = 0.5 * h
-            k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing)
-            k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing)
-            k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing)
-            k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing)
+            k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing, consts)
+            k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing, consts)
+            k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing, consts)
+            k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing, consts)
             h6 = h / 6.0
             z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
             lnT = lnT + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
@@ -157,7 +172,7 @@ def shooting_rhs(y, a, P, smoothing):
     The first four are :func:`derivatives`; the last two integrate the holdup
     and flow-rate quadratures along with the profile.
     """
-    dz, dlnT, dG, du = derivatives(y[0], y[1], y[2], a, P, smoothing)
+    dz, dlnT, dG, du = derivatives(y[0], y[1], y[2], a, P, smoothing, depth_constants(a, P))
     nu = s.volume_fraction_from_logit(y[0], P[s.NU0])
     out = np.empty(6)
     out[0] = dz
