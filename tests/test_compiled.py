@@ -214,3 +214,69 @@ def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rou
         assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-12, abs=1e-300), name
     Y = np.linspace(0.0, 1.0, 11)
     np.testing.assert_allclose(np.array(b.at(Y)), np.array(a.at(Y)), rtol=1e-12, atol=1e-14)
+
+
+def test_kernels_carry_the_digest_of_the_scalar_functions_they_inline():
+    """numba keys its cache on the kernel's own file: box.py and scan.py must change when scalar.py does."""
+    import hashlib
+    from pathlib import Path
+
+    from chutecli.numerics.compiled import box, scan
+
+    digest = hashlib.sha256((Path(compiled.__file__).parent / "scalar.py").read_bytes()).hexdigest()
+    for mod in (box, scan):
+        assert mod.SCALAR_SOURCE_SHA256 == digest, (
+            f"scalar.py changed: set SCALAR_SOURCE_SHA256 = \"{digest}\" in {Path(mod.__file__).name}")
+
+
+def test_kernel_refuses_a_state_that_does_not_fit_the_grid(smooth_case):
+    sol = chutecli.solve(smooth_case, grid_points=21)
+    with kernels(True):
+        for grid in (ds.Grid.uniform(41), ds.Grid.uniform(11)):
+            with pytest.raises(ValueError):
+                ds.residual(sol.state, grid, sol.parameters)
+            with pytest.raises(ValueError):
+                ds.residual_and_jacobian(sol.state, grid, sol.parameters)
+
+
+def test_kernel_gives_non_finite_values_where_numpy_does(smooth_case):
+    """At the edge of the physical range (ν(0) = ν0 in floating point) both paths give non-finite
+    values; the kernel must not raise (Newton's line search relies on seeing them)."""
+    sol = chutecli.solve(smooth_case, grid_points=21)
+    x = sol.state.copy()
+    x[4] = 40.0  # z = logit ν at the base
+    for on in (False, True):
+        with kernels(on):
+            F, ab, Fp = ds.residual_and_jacobian(x, ds.Grid.uniform(21), sol.parameters)
+            assert not (np.all(np.isfinite(F)) and np.all(np.isfinite(ab)))
+
+
+def test_workers_follow_the_parents_kernel_setting():
+    old = compiled.wanted()
+    try:
+        compiled.one_thread_per_process(False)
+        assert not compiled.enabled()
+        compiled.one_thread_per_process(True)
+        assert compiled.enabled()
+    finally:
+        compiled.set_enabled(old)
+
+
+def test_a_numba_that_fails_to_import_falls_back_to_numpy(tmp_path):
+    """A numba that is installed but cannot be imported (e.g. built for another numpy)."""
+    import subprocess
+    import sys
+
+    fake = tmp_path / "numba"
+    fake.mkdir()
+    (fake / "__init__.py").write_text('raise ImportError("Numba needs NumPy 1.0 or less")\n')
+    code = ("import warnings, chutecli\n"
+            "from chutecli.numerics import compiled\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    sol = chutecli.solve(chutecli.default_case(), grid_points=41)\n"
+            "print(compiled.enabled(), sol.converged, any('numpy path' in str(x.message) for x in w))\n")
+    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path), "CHUTECLI_KERNELS": "numba"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True"]

@@ -88,11 +88,11 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        from ..numerics.compiled import one_thread_per_process
+        from ..numerics.compiled import one_thread_per_process, wanted
 
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                 initializer=one_thread_per_process) as pool:
+                                 initializer=one_thread_per_process, initargs=(wanted(),)) as pool:
             futures = {pool.submit(curve_at, case, th, hd_range, grid_points, (), seed_depths): th for th in todo}
             for fut in as_completed(futures):
                 th = futures[fut]

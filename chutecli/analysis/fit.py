@@ -206,10 +206,10 @@ class Fitter:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
-            from ..numerics.compiled import one_thread_per_process
+            from ..numerics.compiled import one_thread_per_process, wanted
 
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=one_thread_per_process)
+                                             initializer=one_thread_per_process, initargs=(wanted(),))
         return self
 
     def __exit__(self, *exc):

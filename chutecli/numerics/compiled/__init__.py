@@ -8,16 +8,18 @@ compiled by numba, because at the grid sizes of the paper (N = 81–321) the
 numpy versions spend most of their time in per-call overhead, not arithmetic.
 
 The scan kernel covers every option of the numpy scan.  The box kernel covers
-the default model (the force-balance free surface, the exact locking kink);
-anything else there (``lock_smoothing > 0``, the asymptotic surface, complex or
-batched inputs) falls back to numpy automatically.  The tests check kernel
+every model option and free-surface condition with the exact locking kink;
+``lock_smoothing > 0``, complex or batched inputs fall back to numpy
+automatically.  The tests check kernel
 against numpy to round-off (``tests/test_compiled.py``,
 ``tests/test_compiled_scan.py``); the banded LU of :mod:`.band` against LAPACK.
 
 Compiled code is cached on disk (``__pycache__``, numba's ``cache=True``): the
 first run on a machine compiles for a few seconds, later processes load it in
-~0.3 s.  numba keys each cache on the source file of the kernel only, so after
-editing ``scalar.py`` alone, delete ``__pycache__/*.nbi`` and ``*.nbc`` here.
+~0.3 s.  numba keys each cache on the source file of the kernel only, and the
+kernels inline ``scalar.py``: ``box.py`` and ``scan.py`` therefore carry the
+digest of ``scalar.py`` (``SCALAR_SOURCE_SHA256``), which a test checks, so that
+editing ``scalar.py`` changes them too and no stale compiled code is loaded.
 
 Set the environment variable ``CHUTECLI_KERNELS=numpy`` to use the pure-numpy
 path throughout (the kernels are also skipped when numba is not installed).
@@ -34,11 +36,33 @@ import os
 # a `chute compare` that only reads files) should not pay.
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
-_state = {"on": HAVE_NUMBA and os.environ.get("CHUTECLI_KERNELS", "numba").strip().lower() != "numpy"}
+_state = {"on": HAVE_NUMBA and os.environ.get("CHUTECLI_KERNELS", "numba").strip().lower() != "numpy",
+          "checked": False}
 
 
 def enabled() -> bool:
-    """True when the compiled kernels are in use."""
+    """True when the compiled kernels are in use.
+
+    The first call that finds them wanted imports the kernel modules (and so
+    numba).  If that fails — a numba that does not match the installed numpy,
+    no writable place for its cache — the kernels are switched off with a
+    warning and everything runs on the numpy path.
+    """
+    if _state["on"] and not _state["checked"]:
+        _state["checked"] = True
+        try:
+            from . import band, box, scalar, scan  # noqa: F401  (decorating compiles nothing yet)
+        except (ImportError, RuntimeError, OSError) as exc:
+            import warnings
+
+            warnings.warn(f"chutecli: compiled kernels unavailable ({type(exc).__name__}: {exc}); "
+                          "using the numpy path", RuntimeWarning, stacklevel=2)
+            _state["on"] = False
+    return _state["on"]
+
+
+def wanted() -> bool:
+    """Whether the kernels are asked for, without importing numba to check that they work."""
     return _state["on"]
 
 
@@ -46,6 +70,7 @@ def set_enabled(on: bool) -> bool:
     """Switch the kernels on or off (tests compare both paths); returns the old setting."""
     old = _state["on"]
     _state["on"] = bool(on) and HAVE_NUMBA
+    _state["checked"] = False
     return old
 
 
@@ -61,15 +86,19 @@ def jit(fn=None, **kw):
     return numba.njit(**opts)(fn)
 
 
-def one_thread_per_process() -> None:
-    """Initializer for worker processes: kernels run on one thread each.
+def one_thread_per_process(kernels_on=None) -> None:
+    """Initializer for worker processes: one thread each, and the parent's kernel setting.
 
-    The RK4 scan runs its trajectories in parallel threads (a cold solve uses
-    both cores); when the work is already spread over one process per core
-    (``--jobs``), more threads would only compete for the same cores.
+    The work is already spread over one process per core (``--jobs``), so
+    numba (whose kernels here are serial) is also kept to one thread.  Pass
+    ``initargs=(wanted(),)`` so that a parent that switched the kernels off
+    with :func:`set_enabled` has workers that do the same (a spawned worker
+    otherwise reads only the environment).
     """
     import sys
 
+    if kernels_on is not None:
+        set_enabled(kernels_on)
     if "numba" in sys.modules:
         import numba
 

@@ -235,7 +235,14 @@ def supports(x, prm, smoothing) -> bool:
             and isinstance(prm.A, _REAL_SCALARS))
 
 
+def _check_size(x, grid):
+    # the kernel indexes by the grid: a state of another size would be read out of bounds
+    if x.size != 5 * grid.n_points:
+        raise ValueError(f"state of size {x.size} does not fit a grid of {grid.n_points} points (5 unknowns each)")
+
+
 def residual(x, grid, prm):
+    _check_size(x, grid)
     F = np.empty(x.size)
     box(x, grid.h, grid.cell_weight, s.pack(prm), False, F, _EMPTY2, _EMPTY1)
     if prm.free_surface != "force-balance":
@@ -249,7 +256,14 @@ def residual_and_jacobian(x, grid, prm):
     F = np.empty(n)
     ab = np.empty((2 * UPPER + 1, n))
     Fp = np.empty(n)
-    box(x, grid.h, grid.cell_weight, s.pack(prm), True, F, ab, Fp)
+    _check_size(x, grid)
+    try:
+        box(x, grid.h, grid.cell_weight, s.pack(prm), True, F, ab, Fp)
+    except ZeroDivisionError:
+        # numba's complex division raises where numpy gives inf/nan (a state at
+        # the edge of the physical range): report it as numpy would, non-finite
+        F[:] = ab[:] = Fp[:] = np.nan
+        return F, ab, Fp
     if prm.free_surface != "force-balance":
         r, dr_dx, dr_dp = _top_rows(x, prm, jacobian=True)
         F[-2:] = r
@@ -287,6 +301,11 @@ def _top_rows(x, prm, jacobian):
     R = np.stack([np.broadcast_to(r0, (6,)), np.broadcast_to(r1, (6,))])
     return R[:, 5].real.copy(), R[:, :5].imag / STEP, R[:, 5].imag / STEP
 
+
+#: Scalar functions are inlined into the kernel, and numba keys its on-disk cache
+#: on this file alone: this digest of scalar.py (checked by tests/test_compiled.py)
+#: makes this file change, and so the cache go stale, whenever scalar.py does.
+SCALAR_SOURCE_SHA256 = "a46b60e17e488e76bcea034bb59a6b92b9a30f58915ebedceae4737e19b7ee6c"
 
 _EMPTY1 = np.empty(0)
 _EMPTY2 = np.empty((0, 0))
