@@ -1144,8 +1144,8 @@ def environment():
 
 DEFINITIONS = {
     "cold solve": "chutecli.solve(case) from nothing: the surface-temperature scan (145 surface temperatures, "
-                  "400 RK4 steps each, refined in gaps; with the kernels its trajectories run on numba's threads, "
-                  "both cores here) that finds every solution at this depth, Newton from each "
+                  "400 RK4 steps each, refined in gaps; one thread) that finds every solution at this depth, "
+                  "Newton from each "
                   "bracket, choice of the loose one. Default case: smooth, 16°, H/d = 20, N = 161.",
     "Newton from the scan guess": "DiscreteProblem.solve(x0) with x0 the scan bracket profile of the loose solution "
                                   "(what a cold solve costs after the scan), tol 1e-10.",

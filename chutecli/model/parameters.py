@@ -91,6 +91,8 @@ class FlowParameters:
 
         A field-for-field copy: ``dataclasses.replace`` costs ~25 µs, which
         is a third of a compiled residual evaluation in the continuation loop.
+        It skips ``__init__``: keep this class free of ``__post_init__``,
+        ``cached_property`` and ``slots`` (or make this ``replace`` again).
         """
         new = object.__new__(FlowParameters)
         new.__dict__.update(self.__dict__)
