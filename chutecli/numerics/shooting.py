@@ -74,10 +74,10 @@ def surface_state(lnT_top, prm: FlowParameters):
     lnT_top = np.asarray(lnT_top, float)
     if compiled.enabled() and prm.free_surface == "force-balance":
         # ForceBalance.surface_values, compiled: its vectorised root-finding is a third of a cold solve
-        from .compiled.scan import surface_parameters, surface_volume_fractions
+        from .compiled.scan import depthless_parameters, surface_volume_fractions
 
         T = np.ascontiguousarray(np.exp(lnT_top), dtype=float).reshape(-1)
-        nu1 = surface_volume_fractions(T, surface_parameters(prm)).reshape(lnT_top.shape)
+        nu1 = surface_volume_fractions(T, depthless_parameters(prm)).reshape(lnT_top.shape)
         G1 = np.zeros_like(nu1)
     else:
         nu1, G1 = condition(prm).surface_values(np.exp(lnT_top), prm)
@@ -247,12 +247,10 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
 
     Returns a list, one (lnT_top, mismatch, paths) per depth.
     """
-    from dataclasses import replace
-
     depths = np.asarray(depths, float)
     grid = np.asarray(lnT_top, float)
     k, m = depths.size, grid.size
-    batch = replace(prm, A=np.repeat(depths, m))
+    batch = prm.at_depth(np.repeat(depths, m))
     mismatch, paths = scan(batch, np.tile(grid, k), n_steps, smoothing, return_paths=True)
     out = []
     for i, A in enumerate(depths):

@@ -15,8 +15,6 @@ smoothing ≥ 0, any (non-uniform) heights.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from . import jit
@@ -155,7 +153,7 @@ def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
     # Fresh writable C arrays, so that every call has the one compiled signature.
     A = np.array(np.broadcast_to(np.asarray(prm.A, float), shape).reshape(M))
     # The kernel takes the depths from A, not from P (which needs a scalar A).
-    P = np.array(s.pack(replace(prm, A=0.0)))
+    P = depthless_parameters(prm)
     heights = np.ascontiguousarray(heights, dtype=float)
     paths = np.empty((heights.size if return_paths else 0, 4, M))
     out = rk4_scan(y, A, heights, P, float(smoothing), paths)
@@ -186,10 +184,10 @@ def shooting_rhs(y, a, P, smoothing):
 
 def shooting_parameters(prm):
     """(a, P) for :func:`shooting_rhs` from a FlowParameters with a scalar depth."""
-    return float(prm.A), surface_parameters(prm)
+    return float(prm.A), depthless_parameters(prm)
 
 
-def surface_parameters(prm):
+def depthless_parameters(prm):
     """The parameter vector with A unused (A only enters the kernels as an argument), writable."""
     return np.array(s.pack(prm.at_depth(0.0)))
 
