@@ -107,8 +107,37 @@ def test_batched_depths_match_numpy(smooth_case):
     for (g_ref, mm_ref, pp_ref), (g_new, mm_new, pp_new) in zip(ref, new, strict=True):
         np.testing.assert_array_equal(g_new, g_ref)
         _assert_same(mm_ref, mm_new)
-        _assert_same(pp_ref, pp_new)
+        assert pp_new.keys() == pp_ref.keys()
+        for i in pp_ref:
+            _assert_same(pp_ref[i], pp_new[i])
         assert shooting.bracket_roots(g_new, mm_new) == shooting.bracket_roots(g_ref, mm_ref)
+
+
+@pytest.mark.parametrize("kernels", [True, False], ids=["kernels", "numpy"])
+def test_bracket_columns_are_the_batch_paths(smooth_case, kernels):
+    """Shooting the bracketing surface temperatures again gives the paths a batched scan with
+    every path kept gives.  Not bitwise: the surface ν(1) Newton (surface_state) iterates the
+    whole batch in lockstep until the last column converges, so a column can take one more,
+    already converged, iteration in the bigger batch (measured: 2.8e-16 absolute)."""
+    prm = smooth_case.flow_parameters()
+    depths = np.array([1.0, 6.0, 30.0])
+    batch = replace(prm, A=np.repeat(depths, LNT.size))
+    old = compiled.set_enabled(kernels)
+    try:
+        m_all, p_all = shooting.scan(batch, np.tile(LNT, depths.size), return_paths=True)
+        scans = shooting.refined_scan_depths(prm, depths, LNT, levels=0)
+    finally:
+        compiled.set_enabled(old)
+    n_brackets = 0
+    for i, (g, mm, cols) in enumerate(scans):
+        sl = slice(i * LNT.size, (i + 1) * LNT.size)
+        np.testing.assert_array_equal(mm, m_all[sl])
+        pairs = shooting.bracket_roots(g, mm)
+        assert sorted(cols) == sorted({k for pair in pairs for k in pair})
+        for k, path in cols.items():
+            np.testing.assert_allclose(path, p_all[:, :, sl][:, :, k], rtol=1e-13, atol=1e-14)
+        n_brackets += len(pairs)
+    assert n_brackets > 0
 
 
 def test_scalar_surface_temperature(smooth_case):

@@ -178,18 +178,23 @@ def bracket_paths(prm: FlowParameters, lnT_top, mismatch, paths, smoothing=0.0, 
     """Approximate solutions from the scan: one per sign change of the mismatch.
 
     Between the two bracketing surface temperatures the paths are blended
-    with the secant weight.  Returns a list of (ln T*(1), profile) where
-    ``profile(Y)`` gives (z, ln T*, G, u*) at heights Y, u* made absolute by
-    the slip condition (3.13).  ``n_steps`` must be the scan's
-    (the heights follow from it, :func:`scan_heights`).
+    with the secant weight.  ``paths`` maps the index of each bracketing
+    surface temperature to its path, shape (steps + 1, 4), as
+    :func:`refined_scan` returns it (a full array of :func:`scan`, indexed
+    ``paths[:, :, i]``, is accepted too).  Returns a list of
+    (ln T*(1), profile) where ``profile(Y)`` gives (z, ln T*, G, u*) at
+    heights Y, u* made absolute by the slip condition (3.13).  ``n_steps``
+    must be the scan's (the heights follow from it, :func:`scan_heights`).
     """
     Y_path = scan_heights(prm, n_steps)[::-1]
-    if Y_path.size != paths.shape[0]:
-        raise ValueError("paths do not match the scan heights: pass the scan's n_steps")
+    column = paths.__getitem__ if isinstance(paths, dict) else (lambda i: paths[:, :, i])
     out = []
     for i, j in bracket_roots(lnT_top, mismatch):
+        p_i, p_j = column(i), column(j)
+        if p_i.shape[0] != Y_path.size:
+            raise ValueError("paths do not match the scan heights: pass the scan's n_steps")
         w = mismatch[i] / (mismatch[i] - mismatch[j])
-        path = ((1.0 - w) * paths[:, :, i] + w * paths[:, :, j])[::-1]
+        path = ((1.0 - w) * p_i + w * p_j)[::-1]
         s = (1.0 - w) * lnT_top[i] + w * lnT_top[j]
         _, u_slip = base_mismatch(path[0], prm, smoothing)
 
@@ -215,14 +220,35 @@ def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, level
     sit inside it next to the NaN points; the gap is rescanned with
     ``points`` values, up to ``levels`` times.
 
-    Returns (lnT_top, mismatch, paths), sorted by ln T*(1).
+    Returns (lnT_top, mismatch, paths), sorted by ln T*(1), where ``paths``
+    holds only the paths :func:`bracket_paths` uses: {index: (steps + 1, 4)
+    array} for each surface temperature next to a sign change (see
+    :func:`bracket_columns`).
     """
     grid = np.asarray(lnT_top, float)
-    mismatch, paths = scan(prm, grid, n_steps, smoothing, return_paths=True)
-    return _refine_gaps(prm, grid, mismatch, paths, n_steps, smoothing, levels, points)
+    mismatch = scan(prm, grid, n_steps, smoothing)
+    grid, mismatch = _refine_gaps(prm, grid, mismatch, n_steps, smoothing, levels, points)
+    return grid, mismatch, bracket_columns(prm, grid, mismatch, n_steps, smoothing)
 
 
-def _refine_gaps(prm, grid, mismatch, paths, n_steps, smoothing, levels, points):
+def bracket_columns(prm: FlowParameters, lnT_top, mismatch, n_steps=400, smoothing=0.0):
+    """{i: path} for each ln T*(1) next to a sign change of the mismatch, integrated again.
+
+    A scan keeping every path would hold (steps + 1) × 4 × M numbers (19 MB
+    for the batched seed scan of a sweep) to use a handful of them; the
+    trajectories are independent, so shooting those few again gives the
+    same paths at ~1 % of the scan's cost (to round-off: the surface ν(1)
+    Newton of :func:`surface_state` runs in lockstep over whatever batch it
+    is given, so a column can take one more converged iteration).
+    """
+    cols = sorted({k for pair in bracket_roots(lnT_top, mismatch) for k in pair})
+    if not cols:
+        return {}
+    _, p = scan(prm, np.asarray(lnT_top, float)[cols], n_steps, smoothing, return_paths=True)
+    return {c: p[:, :, k] for k, c in enumerate(cols)}
+
+
+def _refine_gaps(prm, grid, mismatch, n_steps, smoothing, levels, points):
     for _ in range(levels):
         finite = np.isfinite(mismatch)
         idx = np.nonzero(finite)[0]
@@ -233,13 +259,12 @@ def _refine_gaps(prm, grid, mismatch, paths, n_steps, smoothing, levels, points)
         if not new:
             break
         extra = np.concatenate(new)
-        m2, p2 = scan(prm, extra, n_steps, smoothing, return_paths=True)
+        m2 = scan(prm, extra, n_steps, smoothing)
         grid = np.concatenate([grid, extra])
         mismatch = np.concatenate([mismatch, m2])
-        paths = np.concatenate([paths, p2], axis=2)
         order = np.argsort(grid)
-        grid, mismatch, paths = grid[order], mismatch[order], paths[:, :, order]
-    return grid, mismatch, paths
+        grid, mismatch = grid[order], mismatch[order]
+    return grid, mismatch
 
 
 def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9):
@@ -251,12 +276,13 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
     grid = np.asarray(lnT_top, float)
     k, m = depths.size, grid.size
     batch = prm.at_depth(np.repeat(depths, m))
-    mismatch, paths = scan(batch, np.tile(grid, k), n_steps, smoothing, return_paths=True)
+    mismatch = scan(batch, np.tile(grid, k), n_steps, smoothing)
     out = []
     for i, A in enumerate(depths):
-        sl = slice(i * m, (i + 1) * m)
-        out.append(_refine_gaps(prm.with_depth(A), grid.copy(), mismatch[sl].copy(), paths[:, :, sl].copy(),
-                                n_steps, smoothing, levels, points))
+        prm_A = prm.with_depth(A)
+        g, mm = _refine_gaps(prm_A, grid.copy(), mismatch[i * m:(i + 1) * m].copy(), n_steps, smoothing,
+                             levels, points)
+        out.append((g, mm, bracket_columns(prm_A, g, mm, n_steps, smoothing)))
     return out
 
 
