@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .. import __version__
 from .files import staged_directory, to_json, write_atomic
@@ -66,14 +66,33 @@ def inclination_folder(out: Path, theta_deg: float) -> Path:
     return Path(out) / "inclinations" / f"theta-{repr(float(theta_deg)).removesuffix('.0')}"
 
 
+def write_rows_csv(path: Path, rows, columns):
+    """Rows (dicts) as CSV, formatted as ``DataFrame.to_csv(index=False, float_format="%.10g")``
+    formats them (NaN as an empty field); the tests check the two agree.
+
+    The standard library's writer, not pandas: a sweep writes nothing else
+    that needs pandas, and importing it costs ~38 MB in the coordinating
+    process of a parallel sweep, on top of its workers.
+    """
+    def cell(v):
+        if isinstance(v, (bool, np.bool_)):
+            return "True" if v else "False"
+        if isinstance(v, (float, np.floating)):
+            return "" if np.isnan(v) else "%.10g" % v
+        return v
+
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(columns)
+        w.writerows([cell(row.get(c, np.nan)) for c in columns] for row in rows)
+
+
 def write_inclination(result, out: Path, fp: str):
     """One inclination's files, all or nothing (written as soon as it finishes)."""
     folder = inclination_folder(out, result.theta_deg)
     with staged_directory(folder) as stage:
-        pd.DataFrame(result.points, columns=CURVE_COLUMNS).to_csv(stage / "curves.csv", index=False,
-                                                                   float_format="%.10g")
-        pd.DataFrame(result.jumps, columns=JUMP_COLUMNS).to_csv(stage / "jumps.csv", index=False,
-                                                                float_format="%.10g")
+        write_rows_csv(stage / "curves.csv", result.points, CURVE_COLUMNS)
+        write_rows_csv(stage / "jumps.csv", result.jumps, JUMP_COLUMNS)
         write_atomic(stage / "result.json", to_json({"fingerprint": fp, **asdict(result)}))
 
 
@@ -98,14 +117,14 @@ def load_inclination(out: Path, theta_deg: float, fp: str):
     return InclinationResult(**data)
 
 
-def curves_frame(results) -> pd.DataFrame:
-    rows = [r for res in results for r in res.points]
-    return pd.DataFrame(rows, columns=CURVE_COLUMNS)
+def curves_rows(results) -> list[dict]:
+    """The rows of curves.csv: every traced point of every inclination."""
+    return [r for res in results for r in res.points]
 
 
-def jumps_frame(results) -> pd.DataFrame:
-    rows = [r for res in results for r in res.jumps]
-    return pd.DataFrame(rows, columns=JUMP_COLUMNS)
+def jumps_rows(results) -> list[dict]:
+    """The rows of jumps.csv."""
+    return [r for res in results for r in res.jumps]
 
 
 def sweep_summary(case, results, hd_range, grid_points) -> dict:
@@ -137,8 +156,8 @@ def write_combined(case, results, out: Path, hd_range, grid_points, plot=True):
     """curves.csv, jumps.csv, sweep.json and curves.png for all finished inclinations."""
     results = sorted(results, key=lambda r: r.theta_deg)
     with staged_directory(Path(out)) as stage:
-        curves_frame(results).to_csv(stage / "curves.csv", index=False, float_format="%.10g")
-        jumps_frame(results).to_csv(stage / "jumps.csv", index=False, float_format="%.10g")
+        write_rows_csv(stage / "curves.csv", curves_rows(results), CURVE_COLUMNS)
+        write_rows_csv(stage / "jumps.csv", jumps_rows(results), JUMP_COLUMNS)
         write_atomic(stage / "sweep.json", to_json(sweep_summary(case, results, hd_range, grid_points)))
         if plot:
             from .figures import plot_curves
