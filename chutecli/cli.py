@@ -394,14 +394,11 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
                 finished.append(res)
                 bar.advance(task)
         else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            from concurrent.futures import as_completed
 
-            from .numerics.compiled import one_thread_per_process, wanted
+            from .parallel import process_pool
 
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                     initializer=one_thread_per_process, initargs=(wanted(),)) as pool:
+            with process_pool(min(jobs, len(todo))) as pool:
                 futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp)
                            for th, fp in todo}
                 bar.update(task, description=f"sweep {case.name} ({min(jobs, len(todo))} processes)")

@@ -73,7 +73,7 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
     """{θ: InclinationResult or None} for every inclination, cached per (case, θ, range, grid).
 
     ``progress(theta, done, total)`` is called as each inclination finishes.
-    With ``jobs > 1`` inclinations run in separate processes (spawn).
+    With ``jobs > 1`` inclinations run in separate processes (:func:`chutecli.parallel.process_pool`).
     """
     key0 = (case_key(case), tuple(float(v) for v in hd_range), int(grid_points), tuple(seed_depths))
     out, todo = {}, []
@@ -85,14 +85,11 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
             todo.append(float(th))
     total, done = len(thetas), len(out)
     if jobs > 1 and len(todo) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import as_completed
 
-        from ..numerics.compiled import one_thread_per_process, wanted
+        from ..parallel import process_pool
 
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                 initializer=one_thread_per_process, initargs=(wanted(),)) as pool:
+        with process_pool(min(jobs, len(todo))) as pool:
             futures = {pool.submit(curve_at, case, th, hd_range, grid_points, (), seed_depths): th for th in todo}
             for fut in as_completed(futures):
                 th = futures[fut]

@@ -203,13 +203,9 @@ class Fitter:
     # --- process pool --------------------------------------------------------
     def __enter__(self):
         if self.jobs > 1:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
+            from ..parallel import process_pool
 
-            from ..numerics.compiled import one_thread_per_process, wanted
-
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=one_thread_per_process, initargs=(wanted(),))
+            self._pool = process_pool(self.jobs)
         return self
 
     def __exit__(self, *exc):
