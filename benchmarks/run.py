@@ -763,26 +763,58 @@ def _pss_kb(pid):
     return None
 
 
+def _physical_pages(pid):
+    """Page frame numbers of every page present in the process (from /proc/<pid>/pagemap).
+
+    The kernel shows the frame numbers to root only; otherwise they read as
+    0 and this returns None.  Counting the distinct frames over a process
+    tree gives its physical memory exactly: a page shared by forked workers,
+    or a library page mapped by several processes, is counted once, and a
+    page shared with a process outside the tree counts in full (which PSS
+    would split with it).
+    """
+    frames = []
+    try:
+        with open(f"/proc/{pid}/maps") as maps, open(f"/proc/{pid}/pagemap", "rb") as pagemap:
+            for line in maps:
+                if "[vsyscall]" in line:
+                    continue
+                lo, hi = (int(v, 16) for v in line.split()[0].split("-"))
+                pagemap.seek(lo // 4096 * 8)
+                v = np.frombuffer(pagemap.read((hi - lo) // 4096 * 8), dtype=np.uint64)
+                v = v[(v >> np.uint64(63)) & np.uint64(1) == 1] & np.uint64((1 << 55) - 1)
+                frames.append(v)
+    except OSError:
+        return None
+    frames = np.concatenate(frames) if frames else np.zeros(0, np.uint64)
+    if frames.size and not frames.any():
+        return None
+    return frames
+
+
 class TreeMemoryMonitor(threading.Thread):
     """Poll /proc for a process tree: per-process peak RSS (VmHWM), the peak of the summed RSS,
-    and the peak of the summed PSS (shared library pages counted once over the processes)."""
+    of the summed PSS, and (every ``pages_every`` polls) of the distinct physical pages."""
 
-    def __init__(self, root_pid, interval=0.02):
+    def __init__(self, root_pid, interval=0.02, pages_every=10):
         super().__init__(daemon=True)
-        self.root, self.interval = root_pid, interval
-        self.peaks, self.names = {}, {}
+        self.root, self.interval, self.pages_every = root_pid, interval, pages_every
+        self.peaks, self.names, self.parents = {}, {}, {}
         self.peak_total_kb = 0
         self.peak_pss_kb = 0
+        self.peak_pages_mb = None   # None: frame numbers not readable (not root)
         self.stop_flag = threading.Event()
 
     def run(self):
+        polls = 0
         while not self.stop_flag.is_set():
             kids = _children_map()
-            tree, todo = [], [self.root]
+            tree, todo = [], [(self.root, None)]
             while todo:
-                p = todo.pop()
+                p, parent = todo.pop()
                 tree.append(p)
-                todo.extend(kids.get(p, []))
+                self.parents.setdefault(p, parent)
+                todo.extend((k, p) for k in kids.get(p, []))
             total = 0
             pss = 0
             for p in tree:
@@ -797,10 +829,16 @@ class TreeMemoryMonitor(threading.Thread):
                     total += rss
             self.peak_total_kb = max(self.peak_total_kb, total)
             self.peak_pss_kb = max(self.peak_pss_kb, pss)
+            if self.pages_every and polls % self.pages_every == 0:
+                frames = [f for f in (_physical_pages(p) for p in tree) if f is not None]
+                if frames:
+                    mb = np.unique(np.concatenate(frames)).size * 4096 / 2**20
+                    self.peak_pages_mb = max(self.peak_pages_mb or 0.0, mb)
+            polls += 1
             self.stop_flag.wait(self.interval)
 
 
-def run_sweep(jobs, thetas="15:18:0.5"):
+def run_sweep(jobs, thetas="15:18:0.5", pages=False):
     out_dir = Path(tempfile.mkdtemp(prefix=f"chute-bench-sweep-j{jobs}-"))
     chute = shutil.which("chute")
     base = [chute] if chute else [sys.executable, "-m", "chutecli.cli"]
@@ -810,7 +848,9 @@ def run_sweep(jobs, thetas="15:18:0.5"):
     full = ([str(gnu_time), "-v", "-o", str(tv_file)] + cmd) if gnu_time.exists() else cmd
     t = time.perf_counter()
     proc = subprocess.Popen(full, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=out_dir)
-    mon = TreeMemoryMonitor(proc.pid)
+    # Counting physical pages reads every process's page table (~20 ms a process), which
+    # would take CPU from the sweep: only the memory runs of section 5 do it.
+    mon = TreeMemoryMonitor(proc.pid, pages_every=10 if pages else 0)
     mon.start()
     stdout, stderr = proc.communicate()
     wall = time.perf_counter() - t
@@ -832,14 +872,18 @@ def run_sweep(jobs, thetas="15:18:0.5"):
         name = mon.names.get(pid, "")
         if name.startswith("/usr/bin/time"):
             continue
-        role = ("worker" if "multiprocessing" in name and "spawn" in name and "resource_tracker" not in name
-                else "resource tracker" if "resource_tracker" in name else "main")
+        parent_name = mon.names.get(mon.parents.get(pid), "")
+        role = ("resource tracker" if "resource_tracker" in name
+                else "worker" if ("multiprocessing" in name and "spawn" in name)
+                or ("forkserver" in name and "forkserver" in parent_name)
+                else "fork server" if "forkserver" in name else "main")
         procs.append({"pid": pid, "role": role, "peak_rss_mb": kb / 1024, "cmd": name})
     res["processes"] = procs
     res["sum_of_process_peaks_mb"] = sum(p["peak_rss_mb"] for p in procs)
     res["max_process_peak_mb"] = max((p["peak_rss_mb"] for p in procs), default=None)
     res["peak_simultaneous_total_mb"] = mon.peak_total_kb / 1024
     res["peak_simultaneous_pss_mb"] = mon.peak_pss_kb / 1024
+    res["peak_physical_pages_mb"] = mon.peak_pages_mb
     # per-inclination compute time, from the sweep's own records
     per = {}
     for f in sorted((out_dir / "out" / "inclinations").glob("theta-*/result.json")):
@@ -916,26 +960,32 @@ def section3(opts):
     return runs
 
 
-def section5(sweeps):
-    log("\n## 5. Peak memory of the sweep")
+def section5(opts):
+    log("\n## 5. Peak memory of the sweep (the section 3 command again, with the memory sampled)")
     rows, out = [], {}
-    for k, r in sweeps.items():
-        if not k.startswith("jobs"):
-            continue
+    for jobs in (1, 2):
+        k = f"jobs{jobs}"
+        r = run_sweep(jobs, pages=True)
         procs = "; ".join(f"{p['role']} {p['peak_rss_mb']:.0f} MB" for p in r["processes"])
-        rows.append([k.replace("jobs", "--jobs "), fmt(r["max_process_peak_mb"], ".0f") + " MB",
-                     fmt((r.get("gnu_time") or {}).get("max_rss_mb"), ".0f") + " MB",
-                     f"{r['sum_of_process_peaks_mb']:.0f} MB", f"{r['peak_simultaneous_total_mb']:.0f} MB",
-                     f"{r['peak_simultaneous_pss_mb']:.0f} MB", procs])
-        out[k] = {"max_process_peak_mb": r["max_process_peak_mb"],
-                  "gnu_time_max_rss_mb": (r.get("gnu_time") or {}).get("max_rss_mb"),
-                  "sum_of_process_peaks_mb": r["sum_of_process_peaks_mb"],
+        pages = r["peak_physical_pages_mb"]
+        rows.append([f"--jobs {jobs}", fmt(pages, ".0f") + " MB", f"{r['peak_simultaneous_pss_mb']:.0f} MB",
+                     f"{r['peak_simultaneous_total_mb']:.0f} MB", f"{r['sum_of_process_peaks_mb']:.0f} MB",
+                     fmt(r["max_process_peak_mb"], ".0f") + " MB", procs])
+        out[k] = {"returncode": r["returncode"], "wall_s": r["wall_s"],
+                  "peak_physical_pages_mb": pages,
+                  "peak_simultaneous_pss_mb": r["peak_simultaneous_pss_mb"],
                   "peak_simultaneous_total_mb": r["peak_simultaneous_total_mb"],
-                  "peak_simultaneous_pss_mb": r["peak_simultaneous_pss_mb"], "processes": r["processes"]}
-    log(table(["run", "max per process", "GNU time maxrss", "sum of peaks", "peak Σ RSS (sampled)",
-               "peak Σ PSS (sampled)", "per process (VmHWM)"], rows))
-    log("  RSS counts the pages of shared libraries (numpy, scipy, LLVM) once per process; PSS divides each "
-        "shared page among the processes that map it, so the summed PSS is the physical memory of the tree.")
+                  "sum_of_process_peaks_mb": r["sum_of_process_peaks_mb"],
+                  "max_process_peak_mb": r["max_process_peak_mb"],
+                  "gnu_time_max_rss_mb": (r.get("gnu_time") or {}).get("max_rss_mb"),
+                  "processes": r["processes"]}
+    log(table(["run", "peak physical pages", "peak Σ PSS", "peak Σ RSS", "Σ of RSS peaks", "max per process",
+               "per process (VmHWM)"], rows))
+    log("  physical pages: the distinct page frames mapped by the process tree (/proc/<pid>/pagemap, sampled "
+        "every ~0.2 s), i.e. its memory with every shared page counted once; PSS splits a shared page among the "
+        "processes that map it (so a page shared with this benchmark process counts in part); RSS counts a "
+        "shared page in every process that maps it — the workers, forked from one fork server, share most of "
+        "their pages, so their RSS sum counts those pages three times.")
     return out
 
 
@@ -1100,17 +1150,18 @@ def verdicts(res):
             k <= TARGETS["scaling_exponent_max"] and kn <= TARGETS["scaling_exponent_max"])
     s5 = res.get("section5")
     if s5:
-        j1, j2 = s5["jobs1"], s5["jobs2"]
         lim = TARGETS["sweep_peak_memory_mb_max"]
-        add("peak memory of the sweep, --jobs 1 (one process)", "≤ 300 MB",
-            f"{j1['max_process_peak_mb']:.0f} MB", j1["max_process_peak_mb"] <= lim)
-        add("peak memory of the sweep, --jobs 2 (main + 2 workers)", "≤ 300 MB",
-            f"{j2['max_process_peak_mb']:.0f} MB largest process; {j2['sum_of_process_peaks_mb']:.0f} MB summed "
-            f"over the processes (sampled simultaneous peak {j2['peak_simultaneous_total_mb']:.0f} MB RSS, "
-            f"{j2['peak_simultaneous_pss_mb']:.0f} MB PSS)",
-            j2["sum_of_process_peaks_mb"] <= lim,
-            "judged, as before, on the sum of the per-process RSS peaks (shared libraries counted per process); "
-            "the summed PSS is the physical memory")
+        for k, label in (("jobs1", "--jobs 1 (one process)"), ("jobs2", "--jobs 2 (main, fork server, 2 workers)")):
+            j = s5[k]
+            phys = j["peak_physical_pages_mb"]
+            judged = phys if phys is not None else j["peak_simultaneous_pss_mb"]
+            add(f"peak memory of the sweep, {label}", "≤ 300 MB",
+                (f"{phys:.0f} MB physical pages" if phys is not None else "physical pages not readable")
+                + f" ({j['peak_simultaneous_pss_mb']:.0f} MB Σ PSS; Σ RSS {j['peak_simultaneous_total_mb']:.0f} MB, "
+                f"largest process {j['max_process_peak_mb']:.0f} MB)",
+                j["returncode"] == 0 and judged <= lim,
+                "judged on the distinct physical pages of the process tree (Σ PSS where the page frames cannot "
+                "be read); Σ RSS counts every shared page once per process")
     return out
 
 
@@ -1220,8 +1271,8 @@ def main(argv=None):
         res["section2"] = section2(opts)
     if "3" in sections:
         res["section3"] = section3(opts)
-        if "5" in sections:
-            res["section5"] = section5(res["section3"])
+    if "5" in sections:
+        res["section5"] = section5(opts)
     if "4" in sections:
         res["section4"] = section4(opts)
     if "6" in sections:
