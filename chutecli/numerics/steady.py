@@ -8,9 +8,10 @@ import numpy as np
 
 from ..model import equations as eq
 from ..model.parameters import FlowParameters
+from . import compiled
 from . import discretisation as ds
 from . import shooting
-from .newton import NewtonResult, newton
+from .newton import NEWTON_DEFAULTS, NewtonResult, newton
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,19 @@ class DiscreteProblem:
         return F, ab
 
     def solve(self, x0) -> NewtonResult:
+        """Damped Newton from ``x0`` (:func:`chutecli.numerics.newton.newton`).
+
+        The whole iteration runs compiled (:mod:`.compiled.newton`, the same
+        algorithm and numbers) when the kernels are on and cover the problem.
+        """
+        if compiled.enabled():
+            from .compiled import newton as compiled_newton
+
+            if compiled_newton.supports(x0, self.prm, self.options.lock_smoothing):
+                result = compiled_newton.solve(x0, self.grid, self.prm, self.options.tol, self.options.maxiter,
+                                               self._max_step, NEWTON_DEFAULTS["min_damping"])
+                if result is not None:
+                    return result
         return newton(
             x0,
             self.evaluate,
