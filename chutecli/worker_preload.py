@@ -21,12 +21,16 @@ try:
     from .numerics.compiled import enabled
 
     if enabled():
-        from .api import find_solutions
         from .case import default_case
+        from .numerics import shooting
+        from .sweep import sweep_inclination
 
-        # One depth of the default case runs every kernel a sweep uses
-        # (scan, surface ν(1), box residual/Jacobian, band LU).
-        find_solutions(default_case(), theta_deg=16.0, H_over_d=10.0, grid_points=41)
+        # A short trace runs every kernel a sweep uses (scan, surface ν(1),
+        # the compiled Newton, box residual/Jacobian and band LU in the
+        # continuation); one adaptive shot loads LSODA's right-hand side.
+        case = default_case()
+        sweep_inclination(case, 16.0, (9.0, 11.0), 21)
+        shooting.shoot(case.flow_parameters(16.0, 10.0), -1.0)
 except Exception:  # noqa: BLE001
     pass
 

@@ -27,17 +27,18 @@ needs_forkserver = pytest.mark.skipif("forkserver" not in multiprocessing.get_al
 
 def _report():
     """What a worker finds before it has done any work."""
-    from chutecli.numerics.compiled import box
+    from chutecli.numerics.compiled import band, box, newton, scan
 
-    loaded = "chutecli.numerics.compiled.box" in sys.modules and len(box.box.signatures) > 0
+    kernels = (box.box, band.factor, band.solve, newton.newton_box, scan.rk4_scan, scan.shooting_rhs)
+    loaded = all(len(k.signatures) > 0 for k in kernels)
     return {"ppid": os.getppid(), "numba": "numba" in sys.modules, "kernels_loaded": loaded,
             "wanted": compiled.wanted(), "enabled": compiled.enabled()}
 
 
 @needs_forkserver
 def test_workers_start_with_the_kernels_loaded():
-    """Forked from the preloaded server: numba imported and the box kernel compiled or loaded
-    before the worker's first task, and not by the calling process's own fork."""
+    """Forked from the preloaded server: numba imported and the kernels a sweep calls from
+    Python compiled or loaded before the worker's first task, and not by the caller's own fork."""
     if not compiled.HAVE_NUMBA:
         pytest.skip("numba not installed")
     old = compiled.set_enabled(True)
@@ -67,8 +68,9 @@ def test_the_preload_module_loads_the_kernels_in_a_fresh_process():
     if not compiled.HAVE_NUMBA:
         pytest.skip("numba not installed")
     code = ("import chutecli.worker_preload\n"
-            "from chutecli.numerics.compiled import band, box, scan\n"
-            "print(len(box.box.signatures), len(band.factor.signatures), len(scan.rk4_scan.signatures))\n")
+            "from chutecli.numerics.compiled import band, box, newton, scan\n"
+            "print(*(len(k.signatures) for k in (box.box, band.factor, band.solve, newton.newton_box,\n"
+            "                                   scan.rk4_scan, scan.shooting_rhs)))\n")
     env = {**os.environ, "CHUTECLI_KERNELS": "numba"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0, out.stderr
