@@ -115,10 +115,10 @@ def test_batched_depths_match_numpy(smooth_case):
 
 @pytest.mark.parametrize("kernels", [True, False], ids=["kernels", "numpy"])
 def test_bracket_columns_are_the_batch_paths(smooth_case, kernels):
-    """Shooting the bracketing surface temperatures again gives the paths a batched scan with
-    every path kept gives.  Not bitwise: the surface ν(1) Newton (surface_state) iterates the
-    whole batch in lockstep until the last column converges, so a column can take one more,
-    already converged, iteration in the bigger batch (measured: 2.8e-16 absolute)."""
+    """The paths refined_scan_depths keeps (only those next to a sign change) are bitwise the ones a
+    batched scan keeping every path gives: with the kernels they are integrated again from the
+    batch's own surface states (each trajectory is independent of the others), without them they
+    are taken from the one pass."""
     prm = smooth_case.flow_parameters()
     depths = np.array([1.0, 6.0, 30.0])
     batch = replace(prm, A=np.repeat(depths, LNT.size))
@@ -135,7 +135,7 @@ def test_bracket_columns_are_the_batch_paths(smooth_case, kernels):
         pairs = shooting.bracket_roots(g, mm)
         assert sorted(cols) == sorted({k for pair in pairs for k in pair})
         for k, path in cols.items():
-            np.testing.assert_allclose(path, p_all[:, :, sl][:, :, k], rtol=1e-13, atol=1e-14)
+            np.testing.assert_array_equal(path, p_all[:, :, sl][:, :, k])
         n_brackets += len(pairs)
     assert n_brackets > 0
 

@@ -146,15 +146,9 @@ def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=
         (z, ln T*, G, u*_rel) at the heights :func:`scan_heights`.
     """
     y = surface_state(lnT_top, prm)
-    heights = scan_heights(prm, n_steps)
     if compiled.enabled():
-        from .compiled.scan import integrate
-
-        y, paths = integrate(y, prm, heights, smoothing, return_paths)
-        with np.errstate(all="ignore"):
-            mismatch, _ = base_mismatch(y, prm, smoothing)
-        mismatch = np.where(np.isfinite(mismatch), mismatch, np.nan)
-        return (mismatch, paths) if return_paths else mismatch
+        return _compiled_scan_from(y, prm, n_steps, smoothing, return_paths)
+    heights = scan_heights(prm, n_steps)
     paths = [y] if return_paths else None
     with np.errstate(all="ignore"):
         for h in np.diff(heights):
@@ -172,6 +166,17 @@ def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=
     if return_paths:
         return mismatch, np.array(paths)
     return mismatch
+
+
+def _compiled_scan_from(y, prm, n_steps, smoothing, return_paths):
+    """The compiled RK4 loop from surface states ``y`` (4, …); returns as :func:`scan`."""
+    from .compiled.scan import integrate
+
+    y, paths = integrate(y, prm, scan_heights(prm, n_steps), smoothing, return_paths)
+    with np.errstate(all="ignore"):
+        mismatch, _ = base_mismatch(y, prm, smoothing)
+    mismatch = np.where(np.isfinite(mismatch), mismatch, np.nan)
+    return (mismatch, paths) if return_paths else mismatch
 
 
 def bracket_paths(prm: FlowParameters, lnT_top, mismatch, paths, smoothing=0.0, n_steps=400):
@@ -222,33 +227,42 @@ def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, level
 
     Returns (lnT_top, mismatch, paths), sorted by ln T*(1), where ``paths``
     holds only the paths :func:`bracket_paths` uses: {index: (steps + 1, 4)
-    array} for each surface temperature next to a sign change (see
-    :func:`bracket_columns`).
+    array} for each surface temperature next to a sign change.
     """
     grid = np.asarray(lnT_top, float)
-    mismatch = scan(prm, grid, n_steps, smoothing)
-    grid, mismatch = _refine_gaps(prm, grid, mismatch, n_steps, smoothing, levels, points)
-    return grid, mismatch, bracket_columns(prm, grid, mismatch, n_steps, smoothing)
+    mismatch, kept = _scan_keeping(prm, grid, n_steps, smoothing)
+    grid, mismatch, kept = _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points)
+    return grid, mismatch, _bracket_columns(prm, grid, mismatch, kept, n_steps, smoothing)
 
 
-def bracket_columns(prm: FlowParameters, lnT_top, mismatch, n_steps=400, smoothing=0.0):
-    """{i: path} for each ln T*(1) next to a sign change of the mismatch, integrated again.
+# A scan keeping every path holds (steps + 1) × 4 × M numbers (19 MB for the
+# batched seed scan of a sweep) to use a handful of them.  With the compiled
+# kernel a scan keeps only the surface states (4 × M) and integrates the few
+# bracketing trajectories again from them: the trajectories are independent,
+# so that gives the same paths bit for bit, at ~1 % of the scan's cost.  The
+# numpy loop costs the same per step for 4 trajectories as for 1450, so there
+# the paths are kept from the one pass, as before.
 
-    A scan keeping every path would hold (steps + 1) × 4 × M numbers (19 MB
-    for the batched seed scan of a sweep) to use a handful of them; the
-    trajectories are independent, so shooting those few again gives the
-    same paths at ~1 % of the scan's cost (to round-off: the surface ν(1)
-    Newton of :func:`surface_state` runs in lockstep over whatever batch it
-    is given, so a column can take one more converged iteration).
-    """
+def _scan_keeping(prm, lnT_top, n_steps, smoothing):
+    """(mismatch, kept): kept = the surface states (compiled) or every path (numpy), last axis = lnT_top."""
+    if compiled.enabled():
+        y0 = surface_state(lnT_top, prm)
+        return _compiled_scan_from(y0, prm, n_steps, smoothing, False), y0
+    return scan(prm, lnT_top, n_steps, smoothing, return_paths=True)
+
+
+def _bracket_columns(prm, lnT_top, mismatch, kept, n_steps, smoothing):
+    """{i: path (steps + 1, 4)} for each ln T*(1) next to a sign change of the mismatch."""
     cols = sorted({k for pair in bracket_roots(lnT_top, mismatch) for k in pair})
     if not cols:
         return {}
-    _, p = scan(prm, np.asarray(lnT_top, float)[cols], n_steps, smoothing, return_paths=True)
+    if kept.ndim == 3:  # numpy: the paths themselves
+        return {c: kept[:, :, c] for c in cols}
+    _, p = _compiled_scan_from(kept[:, cols], prm, n_steps, smoothing, True)
     return {c: p[:, :, k] for k, c in enumerate(cols)}
 
 
-def _refine_gaps(prm, grid, mismatch, n_steps, smoothing, levels, points):
+def _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points):
     for _ in range(levels):
         finite = np.isfinite(mismatch)
         idx = np.nonzero(finite)[0]
@@ -259,12 +273,13 @@ def _refine_gaps(prm, grid, mismatch, n_steps, smoothing, levels, points):
         if not new:
             break
         extra = np.concatenate(new)
-        m2 = scan(prm, extra, n_steps, smoothing)
+        m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing)
         grid = np.concatenate([grid, extra])
         mismatch = np.concatenate([mismatch, m2])
+        kept = np.concatenate([kept, k2], axis=-1)
         order = np.argsort(grid)
-        grid, mismatch = grid[order], mismatch[order]
-    return grid, mismatch
+        grid, mismatch, kept = grid[order], mismatch[order], kept[..., order]
+    return grid, mismatch, kept
 
 
 def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9):
@@ -276,13 +291,14 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
     grid = np.asarray(lnT_top, float)
     k, m = depths.size, grid.size
     batch = prm.at_depth(np.repeat(depths, m))
-    mismatch = scan(batch, np.tile(grid, k), n_steps, smoothing)
+    mismatch, kept = _scan_keeping(batch, np.tile(grid, k), n_steps, smoothing)
     out = []
     for i, A in enumerate(depths):
+        sl = slice(i * m, (i + 1) * m)
         prm_A = prm.with_depth(A)
-        g, mm = _refine_gaps(prm_A, grid.copy(), mismatch[i * m:(i + 1) * m].copy(), n_steps, smoothing,
-                             levels, points)
-        out.append((g, mm, bracket_columns(prm_A, g, mm, n_steps, smoothing)))
+        g, mm, kk = _refine_gaps(prm_A, grid.copy(), mismatch[sl].copy(), kept[..., sl].copy(), n_steps,
+                                 smoothing, levels, points)
+        out.append((g, mm, _bracket_columns(prm_A, g, mm, kk, n_steps, smoothing)))
     return out
 
 

@@ -7,6 +7,11 @@ residual with its analytic banded Jacobian (:mod:`.box`) — as scalar loops
 compiled by numba, because at the grid sizes of the paper (N = 81–321) the
 numpy versions spend most of their time in per-call overhead, not arithmetic.
 
+The whole damped Newton iteration on the box equations is compiled too
+(:mod:`.newton`, the loop of :mod:`chutecli.numerics.newton` step for step,
+for the force-balance free surface), because at N = 81 the Python loop cost
+as much as the arithmetic it drives.
+
 The scan kernel covers every option of the numpy scan.  The box kernel covers
 every model option and free-surface condition with the exact locking kink;
 ``lock_smoothing > 0``, complex or batched inputs fall back to numpy
