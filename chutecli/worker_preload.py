@@ -13,7 +13,7 @@ try:
     import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of api._refine_root)
     import scipy.optimize  # noqa: F401  (brentq: same)
 
-    from . import sweep  # noqa: F401
+    from . import cli, sweep  # noqa: F401  (cli: the workers import the `chute` script as their __main__)
 except Exception:  # noqa: BLE001
     pass
 
