@@ -229,6 +229,21 @@ def test_kernels_carry_the_digest_of_the_scalar_functions_they_inline():
             f"scalar.py changed: set SCALAR_SOURCE_SHA256 = \"{digest}\" in {Path(mod.__file__).name}")
 
 
+def test_the_newton_kernel_carries_the_digest_of_the_kernels_it_calls():
+    """newton_box is cached with box, band and scalar compiled in; numba would not notice
+    an edit of those files, so newton.py carries their digest (see the test above)."""
+    import hashlib
+    from pathlib import Path
+
+    from chutecli.numerics.compiled import newton
+
+    h = hashlib.sha256()
+    for name in ("band.py", "box.py", "scalar.py"):
+        h.update((Path(compiled.__file__).parent / name).read_bytes())
+    assert newton.CALLEE_SOURCES_SHA256 == h.hexdigest(), (
+        f"band.py, box.py or scalar.py changed: set CALLEE_SOURCES_SHA256 = \"{h.hexdigest()}\" in newton.py")
+
+
 def test_kernel_refuses_a_state_that_does_not_fit_the_grid(smooth_case):
     sol = chutecli.solve(smooth_case, grid_points=21)
     with kernels(True):

@@ -29,6 +29,13 @@ from .box import UPPER, box
 
 LOWER = UPPER
 
+#: numba keys its on-disk cache on this file alone, but the cached newton_box
+#: has the box, band and scalar kernels compiled into it: this digest of those
+#: three files (band.py, box.py, scalar.py, in that order; checked by
+#: tests/test_compiled.py) makes this file change, and so the cache go stale,
+#: whenever one of them does.
+CALLEE_SOURCES_SHA256 = "d7945011b043f387f334d105ce003359913b919bc19ef7e302336394b5a196af"
+
 # Outcomes of newton_box (the wrapper turns them into NewtonResult messages).
 CONVERGED = 0
 LIMIT = 1
