@@ -158,3 +158,18 @@ def test_kernels_off_never_calls_the_compiled_loop(smooth_case, monkeypatch):
     monkeypatch.setattr(cn, "solve", boom)
     with kernels(False):
         assert chutecli.solve(smooth_case, grid_points=41).converged
+
+
+def test_huge_iteration_limits_and_bad_step_limits(smooth_case):
+    """A "practically unlimited" maxiter runs the Python loop (the kernel would allocate the whole
+    history up front); step limits of the wrong length are refused instead of read past their end."""
+    from chutecli.numerics.compiled import newton as cn
+
+    sol = chutecli.solve(smooth_case, grid_points=21)
+    grid, x0 = ds.Grid.uniform(21), sol.state * (1 + 1e-3)
+    with kernels(True):
+        assert cn.solve(x0, grid, sol.parameters, 1e-10, cn.MAX_ITERATIONS + 1, None, 1 / 1024) is None
+        big = DiscreteProblem(sol.parameters, grid, NewtonOptions(maxiter=10**12))
+        assert_same(big.solve(x0), python_loop(big, x0))
+        with pytest.raises(ValueError, match="max_step"):
+            cn.solve(x0, grid, sol.parameters, 1e-10, 60, np.ones(5), 1 / 1024)

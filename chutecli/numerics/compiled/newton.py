@@ -139,13 +139,20 @@ def supports(x0, prm, smoothing) -> bool:
     return prm.free_surface == "force-balance" and box_module.supports(x0, prm, smoothing)
 
 
+#: The kernel records the residual history in an array of maxiter + 1
+#: entries allocated up front; above this many iterations the Python loop
+#: (whose list grows as needed) is used instead.
+MAX_ITERATIONS = 100_000
+
+
 def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     """:func:`chutecli.numerics.newton.newton` on the box equations, compiled.
 
     Returns a :class:`~chutecli.numerics.newton.NewtonResult` with the same
-    fields and messages, or None when the kernel met a complex division by
-    zero (a state at the edge of the physical range; numba raises there
-    where numpy gives inf/nan), so that the caller reruns the Python loop.
+    fields and messages, or None — the caller then runs the Python loop —
+    when ``maxiter`` exceeds :data:`MAX_ITERATIONS` or the kernel met a
+    complex division by zero (a state at the edge of the physical range;
+    numba raises there where numpy gives inf/nan).
     """
     from ..newton import NewtonResult
     from . import box as box_module
@@ -154,7 +161,11 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     x0 = np.ascontiguousarray(x0, dtype=float)
     box_module._check_size(x0, grid)
     n = x0.size
+    if int(maxiter) > MAX_ITERATIONS:
+        return None
     limits = np.full(n, np.inf) if max_step is None else np.ascontiguousarray(max_step, dtype=float)
+    if limits.shape != (n,):
+        raise ValueError(f"max_step has shape {limits.shape}; the state has {n} unknowns")
     x = np.empty(n)
     history = np.empty(int(maxiter) + 1)
     try:
