@@ -21,8 +21,9 @@ from chutecli.numerics import compiled
 from chutecli.output.sweep_files import CURVE_COLUMNS, JUMP_COLUMNS, write_rows_csv
 from chutecli.parallel import process_pool
 
-needs_forkserver = pytest.mark.skipif("forkserver" not in multiprocessing.get_all_start_methods(),
-                                      reason="no fork server on this platform (workers are spawned)")
+needs_forkserver = pytest.mark.skipif(
+    not (sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods()),
+    reason="workers are forked from a fork server on Linux only (spawned elsewhere)")
 
 
 def _report():
@@ -92,16 +93,16 @@ def test_csv_writer_writes_what_pandas_writes(tmp_path):
     files before: NaN as an empty field, ±inf, integral floats without ".0", numpy scalars, quoting."""
     ours, theirs = tmp_path / "ours.csv", tmp_path / "pandas.csv"
     write_rows_csv(ours, ROWS, CURVE_COLUMNS)
-    pd.DataFrame(ROWS, columns=CURVE_COLUMNS).to_csv(theirs, index=False, float_format="%.10g")
+    pd.DataFrame(ROWS, columns=CURVE_COLUMNS).to_csv(theirs, index=False, float_format="%.10g", lineterminator="\n")
     assert ours.read_bytes() == theirs.read_bytes()
 
 
 def test_csv_writer_with_no_rows_and_missing_keys(tmp_path):
     ours, theirs = tmp_path / "ours.csv", tmp_path / "pandas.csv"
     write_rows_csv(ours, [], JUMP_COLUMNS)
-    pd.DataFrame([], columns=JUMP_COLUMNS).to_csv(theirs, index=False, float_format="%.10g")
+    pd.DataFrame([], columns=JUMP_COLUMNS).to_csv(theirs, index=False, float_format="%.10g", lineterminator="\n")
     assert ours.read_bytes() == theirs.read_bytes()
     rows = [{"theta_deg": 15.0, "kind": "feed increase", "mdot_star": 3.0}]  # the rest missing: NaN
     write_rows_csv(ours, rows, JUMP_COLUMNS)
-    pd.DataFrame(rows, columns=JUMP_COLUMNS).to_csv(theirs, index=False, float_format="%.10g")
+    pd.DataFrame(rows, columns=JUMP_COLUMNS).to_csv(theirs, index=False, float_format="%.10g", lineterminator="\n")
     assert ours.read_bytes() == theirs.read_bytes()

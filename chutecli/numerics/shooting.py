@@ -256,8 +256,8 @@ def _bracket_columns(prm, lnT_top, mismatch, kept, n_steps, smoothing):
     cols = sorted({k for pair in bracket_roots(lnT_top, mismatch) for k in pair})
     if not cols:
         return {}
-    if kept.ndim == 3:  # numpy: the paths themselves
-        return {c: kept[:, :, c] for c in cols}
+    if kept.ndim == 3:  # numpy: the paths themselves (copied, so the full array can be freed)
+        return {c: kept[:, :, c].copy() for c in cols}
     _, p = _compiled_scan_from(kept[:, cols], prm, n_steps, smoothing, True)
     return {c: p[:, :, k] for k, c in enumerate(cols)}
 

@@ -68,7 +68,11 @@ def inclination_folder(out: Path, theta_deg: float) -> Path:
 
 def write_rows_csv(path: Path, rows, columns):
     """Rows (dicts) as CSV, formatted as ``DataFrame.to_csv(index=False, float_format="%.10g")``
-    formats them (NaN as an empty field); the tests check the two agree.
+    formats them when each column holds one type, as the sweep's rows do (NaN and missing keys
+    as an empty field, ±inf, integral floats without ".0", numpy scalars, csv quoting); the
+    tests check the bytes against pandas.  Always UTF-8 with "\\n" line ends (pandas would
+    use os.linesep).  A column mixing floats with strings or bools would differ: pandas then
+    writes str(float), not "%.10g".
 
     The standard library's writer, not pandas: a sweep writes nothing else
     that needs pandas, and importing it costs ~38 MB in the coordinating
@@ -81,7 +85,7 @@ def write_rows_csv(path: Path, rows, columns):
             return "" if np.isnan(v) else "%.10g" % v
         return v
 
-    with open(path, "w", newline="") as f:
+    with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(columns)
         w.writerows([cell(row.get(c, np.nan)) for c in columns] for row in rows)
