@@ -794,7 +794,7 @@ def _physical_pages(pid):
 
 class TreeMemoryMonitor(threading.Thread):
     """Poll /proc for a process tree: per-process peak RSS (VmHWM), the peak of the summed RSS,
-    of the summed PSS, and (every ``pages_every`` polls) of the distinct physical pages."""
+    of the summed PSS, and (every ``pages_every`` polls; 0 = never) of the distinct physical pages."""
 
     def __init__(self, root_pid, interval=0.02, pages_every=10):
         super().__init__(daemon=True)
@@ -850,7 +850,7 @@ def run_sweep(jobs, thetas="15:18:0.5", pages=False):
     proc = subprocess.Popen(full, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=out_dir)
     # Counting physical pages reads every process's page table (~20 ms a process), which
     # would take CPU from the sweep: only the memory runs of section 5 do it.
-    mon = TreeMemoryMonitor(proc.pid, pages_every=10 if pages else 0)
+    mon = TreeMemoryMonitor(proc.pid, pages_every=1 if pages else 0)
     mon.start()
     stdout, stderr = proc.communicate()
     wall = time.perf_counter() - t
@@ -981,8 +981,9 @@ def section5(opts):
                   "processes": r["processes"]}
     log(table(["run", "peak physical pages", "peak Σ PSS", "peak Σ RSS", "Σ of RSS peaks", "max per process",
                "per process (VmHWM)"], rows))
-    log("  physical pages: the distinct page frames mapped by the process tree (/proc/<pid>/pagemap, sampled "
-        "every ~0.2 s), i.e. its memory with every shared page counted once; PSS splits a shared page among the "
+    log("  physical pages: the distinct page frames mapped by the process tree (/proc/<pid>/pagemap, read at "
+        "every poll, ~0.1 s per poll for the tree, so a peak shorter than that can be missed), i.e. its memory "
+        "with every shared page counted once; PSS splits a shared page among the "
         "processes that map it (so a page shared with this benchmark process counts in part); RSS counts a "
         "shared page in every process that maps it — the workers, forked from one fork server, share most of "
         "their pages, so their RSS sum counts those pages three times.")
@@ -1161,7 +1162,9 @@ def verdicts(res):
                 f"largest process {j['max_process_peak_mb']:.0f} MB)",
                 j["returncode"] == 0 and judged <= lim,
                 "judged on the distinct physical pages of the process tree (Σ PSS where the page frames cannot "
-                "be read); Σ RSS counts every shared page once per process")
+                "be read, which undercounts pages shared with this process); Σ RSS counts every shared page once "
+                "per process. Until 2026-12-13 the --jobs 2 line was judged on the sum of the per-process RSS "
+                "peaks, which this run does not meet")
     return out
 
 
