@@ -113,12 +113,15 @@ def test_batched_depths_match_numpy(smooth_case):
         assert shooting.bracket_roots(g_new, mm_new) == shooting.bracket_roots(g_ref, mm_ref)
 
 
-@pytest.mark.parametrize("kernels", [True, False], ids=["kernels", "numpy"])
-def test_bracket_columns_are_the_batch_paths(smooth_case, kernels):
+@pytest.mark.parametrize("kernels,paths_bytes_max", [(True, 0), (True, 2**40), (False, 0)],
+                         ids=["kernels-integrate-again", "kernels-keep-paths", "numpy"])
+def test_bracket_columns_are_the_batch_paths(smooth_case, kernels, paths_bytes_max, monkeypatch):
     """The paths refined_scan_depths keeps (only those next to a sign change) are bitwise the ones a
     batched scan keeping every path gives: with the kernels they are integrated again from the
     batch's own surface states (each trajectory is independent of the others), without them they
-    are taken from the one pass."""
+    are taken from the one pass.  (Which of the two a compiled scan does depends on its size,
+    shooting.PATHS_BYTES_MAX: both are run here.)"""
+    monkeypatch.setattr(shooting, "PATHS_BYTES_MAX", paths_bytes_max)
     prm = smooth_case.flow_parameters()
     depths = np.array([1.0, 6.0, 30.0])
     batch = replace(prm, A=np.repeat(depths, LNT.size))

@@ -230,25 +230,37 @@ def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, level
     array} for each surface temperature next to a sign change.
     """
     grid = np.asarray(lnT_top, float)
-    mismatch, kept = _scan_keeping(prm, grid, n_steps, smoothing)
-    grid, mismatch, kept = _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points)
+    every = _keep_every_path(prm, grid.size, n_steps)
+    mismatch, kept = _scan_keeping(prm, grid, n_steps, smoothing, every)
+    grid, mismatch, kept = _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points, every)
     return grid, mismatch, _bracket_columns(prm, grid, mismatch, kept, n_steps, smoothing)
 
 
 # A scan keeping every path holds (steps + 1) × 4 × M numbers (19 MB for the
 # batched seed scan of a sweep) to use a handful of them.  With the compiled
-# kernel a scan keeps only the surface states (4 × M) and integrates the few
-# bracketing trajectories again from them: the trajectories are independent,
-# so that gives the same paths bit for bit, at ~1 % of the scan's cost.  The
-# numpy loop costs the same per step for 4 trajectories as for 1450, so there
-# the paths are kept from the one pass, as before.
+# kernel a large scan keeps only the surface states (4 × M) and integrates the
+# few bracketing trajectories again from them: the trajectories are
+# independent, so that gives the same paths bit for bit, for ~0.2 ms per
+# trajectory.  A small scan (one depth: 1.9 MB) keeps its paths, which is
+# cheaper than integrating again; so does the numpy loop, whose cost per step
+# is the same for 4 trajectories as for 1450.
 
-def _scan_keeping(prm, lnT_top, n_steps, smoothing):
-    """(mismatch, kept): kept = the surface states (compiled) or every path (numpy), last axis = lnT_top."""
-    if compiled.enabled():
-        y0 = surface_state(lnT_top, prm)
-        return _compiled_scan_from(y0, prm, n_steps, smoothing, False), y0
-    return scan(prm, lnT_top, n_steps, smoothing, return_paths=True)
+#: Largest path array a compiled scan keeps instead of integrating the bracketing trajectories again.
+PATHS_BYTES_MAX = 4 * 2**20
+
+
+def _keep_every_path(prm, n_trajectories, n_steps):
+    if not compiled.enabled():
+        return True
+    return n_trajectories * scan_heights(prm, n_steps).size * 4 * 8 <= PATHS_BYTES_MAX
+
+
+def _scan_keeping(prm, lnT_top, n_steps, smoothing, every):
+    """(mismatch, kept), kept = every path if ``every``, else the surface states; last axis = lnT_top."""
+    if every:
+        return scan(prm, lnT_top, n_steps, smoothing, return_paths=True)
+    y0 = surface_state(lnT_top, prm)
+    return _compiled_scan_from(y0, prm, n_steps, smoothing, False), y0
 
 
 def _bracket_columns(prm, lnT_top, mismatch, kept, n_steps, smoothing):
@@ -256,13 +268,13 @@ def _bracket_columns(prm, lnT_top, mismatch, kept, n_steps, smoothing):
     cols = sorted({k for pair in bracket_roots(lnT_top, mismatch) for k in pair})
     if not cols:
         return {}
-    if kept.ndim == 3:  # numpy: the paths themselves (copied, so the full array can be freed)
+    if kept.ndim == 3:  # the paths themselves (copied, so the full array can be freed)
         return {c: kept[:, :, c].copy() for c in cols}
     _, p = _compiled_scan_from(kept[:, cols], prm, n_steps, smoothing, True)
     return {c: p[:, :, k] for k, c in enumerate(cols)}
 
 
-def _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points):
+def _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points, every):
     for _ in range(levels):
         finite = np.isfinite(mismatch)
         idx = np.nonzero(finite)[0]
@@ -273,7 +285,7 @@ def _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points):
         if not new:
             break
         extra = np.concatenate(new)
-        m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing)
+        m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing, every)
         grid = np.concatenate([grid, extra])
         mismatch = np.concatenate([mismatch, m2])
         kept = np.concatenate([kept, k2], axis=-1)
@@ -291,13 +303,14 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
     grid = np.asarray(lnT_top, float)
     k, m = depths.size, grid.size
     batch = prm.at_depth(np.repeat(depths, m))
-    mismatch, kept = _scan_keeping(batch, np.tile(grid, k), n_steps, smoothing)
+    every = _keep_every_path(prm, k * m, n_steps)
+    mismatch, kept = _scan_keeping(batch, np.tile(grid, k), n_steps, smoothing, every)
     out = []
     for i, A in enumerate(depths):
         sl = slice(i * m, (i + 1) * m)
         prm_A = prm.with_depth(A)
         g, mm, kk = _refine_gaps(prm_A, grid.copy(), mismatch[sl].copy(), kept[..., sl].copy(), n_steps,
-                                 smoothing, levels, points)
+                                 smoothing, levels, points, every)
         out.append((g, mm, _bracket_columns(prm_A, g, mm, kk, n_steps, smoothing)))
     return out
 
