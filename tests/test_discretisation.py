@@ -46,7 +46,9 @@ def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, ov
 def test_newton_converges_quadratically(rough_case):
     sol = chutecli.solve(rough_case, grid_points=161)
     prm = rough_case.flow_parameters()
-    problem = DiscreteProblem(prm, ds.Grid.uniform(161), NewtonOptions(tol=1e-13))
+    # tol 1e-12: ten times the residual's round-off floor here (1.1-1.2e-13), so that when the
+    # iteration stops does not depend on the round-off of the starting state
+    problem = DiscreteProblem(prm, ds.Grid.uniform(161), NewtonOptions(tol=1e-12))
     result = problem.solve(perturbed_state(sol, scale=3e-3))
     h = np.array(result.history)
     print("residual history:", ", ".join(f"{v:.2e}" for v in h))

@@ -209,10 +209,15 @@ def _solve_monotone_in_logit(fun, dfun, shape, z_lo=-45.0, z_hi=30.0, iterations
 
     Each step is Newton if it stays inside the current bracket, bisection
     otherwise, so it always converges for a monotone function with a sign change.
+    Each entry stops at the first step that moves it by less than 1e-13
+    (1 + |z|); the others go on (the compiled surface ν(1) of
+    :mod:`chutecli.numerics.compiled.scan` then skips the stopped ones,
+    with the same result).
     """
     lo = np.full(shape, z_lo)
     hi = np.full(shape, z_hi)
     z = np.zeros(shape)
+    done = np.zeros(shape, dtype=bool)
     for _ in range(iterations):
         f = fun(z)
         lo = np.where(f < 0.0, z, lo)
@@ -222,9 +227,11 @@ def _solve_monotone_in_logit(fun, dfun, shape, z_lo=-45.0, z_hi=30.0, iterations
             z_new = z - f / df
         bad = ~np.isfinite(z_new) | (z_new <= lo) | (z_new >= hi)
         z_new = np.where(bad, 0.5 * (lo + hi), z_new)
-        if np.all(np.abs(z_new - z) < 1e-13 * (1.0 + np.abs(z))):
-            return z_new
-        z = z_new
+        converged = np.abs(z_new - z) < 1e-13 * (1.0 + np.abs(z))
+        z = np.where(done, z, z_new)
+        done = done | converged
+        if np.all(done):
+            return z
     return z
 
 

@@ -212,36 +212,32 @@ def surface_volume_fractions(T_top, P):
     """ν(1) for each T*(1) under the force-balance surface: ``equations.surface_volume_fraction``.
 
     The non-zero root of f1(ν) T* + N_f*(ν) = (π/6)(ν/ν0)^{2/3}, (3.11) with
-    (3.7), by the same safeguarded Newton iteration in z = logit ν, run in
-    lockstep over all values until every one has converged, exactly as the
-    vectorised numpy code does (so the two agree to the last bit).
+    (3.7), by the same safeguarded Newton iteration in z = logit ν, each
+    value stopping at its own first converged step, as the vectorised numpy
+    code does (so the two agree to the last bit): for the scan's 145 values
+    that is ~1500 steps instead of the ~8000 of running all of them until
+    the slowest has converged.
     """
     M = T_top.size
-    lo = np.full(M, -45.0)
-    hi = np.full(M, 30.0)
-    z = np.zeros(M)
-    z_new = np.empty(M)
-    for _ in range(80):
-        converged = True
-        for m in range(M):
-            f, df = _surface_equation(z[m], T_top[m], P)
-            if f < 0.0:
-                lo[m] = z[m]
-            if f >= 0.0:
-                hi[m] = z[m]
-            zn = z[m] - f / df
-            if not np.isfinite(zn) or zn <= lo[m] or zn >= hi[m]:
-                zn = 0.5 * (lo[m] + hi[m])
-            if not abs(zn - z[m]) < 1e-13 * (1.0 + abs(z[m])):
-                converged = False
-            z_new[m] = zn
-        if converged:
-            z[:] = z_new
-            break
-        z[:] = z_new
     out = np.empty(M)
     for m in range(M):
-        out[m] = s.volume_fraction_from_logit(z[m], P[s.NU0])
+        lo = -45.0
+        hi = 30.0
+        z = 0.0
+        for _ in range(80):
+            f, df = _surface_equation(z, T_top[m], P)
+            if f < 0.0:
+                lo = z
+            if f >= 0.0:
+                hi = z
+            zn = z - f / df
+            if not np.isfinite(zn) or zn <= lo or zn >= hi:
+                zn = 0.5 * (lo + hi)
+            converged = abs(zn - z) < 1e-13 * (1.0 + abs(z))
+            z = zn
+            if converged:
+                break
+        out[m] = s.volume_fraction_from_logit(z, P[s.NU0])
     return out
 
 
