@@ -8,8 +8,6 @@ evaluation), the banded LU (against LAPACK through scipy), and whole solves.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
 from scipy.linalg import solve_banded
@@ -21,17 +19,9 @@ from chutecli.model import equations as eq
 from chutecli.numerics import banded, compiled
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics.steady import interpolate_state
+from kernel_support import kernels, needs_numba
 
-pytestmark = pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not installed")
-
-
-@contextmanager
-def kernels(on):
-    old = compiled.set_enabled(on)
-    try:
-        yield
-    finally:
-        compiled.set_enabled(old)
+pytestmark = needs_numba
 
 
 NU = np.concatenate([np.geomspace(1e-6, 0.3, 25), np.linspace(0.3, 0.649, 40)])

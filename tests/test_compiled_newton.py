@@ -8,28 +8,18 @@ every outcome the Python loop has.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
 
 import chutecli
 from chutecli.case import apply_overrides
-from chutecli.numerics import compiled, shooting
+from chutecli.numerics import shooting
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics.newton import NEWTON_DEFAULTS, newton
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
+from kernel_support import kernels, needs_numba
 
-pytestmark = pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not installed")
-
-
-@contextmanager
-def kernels(on):
-    old = compiled.set_enabled(on)
-    try:
-        yield
-    finally:
-        compiled.set_enabled(old)
+pytestmark = needs_numba
 
 
 def python_loop(problem, x0, min_damping=NEWTON_DEFAULTS["min_damping"]):
