@@ -1,8 +1,9 @@
 """Imported once by the fork server of :func:`chutecli.parallel.process_pool`.
 
 Everything a worker needs is imported, and the compiled kernels are loaded
-(from numba's disk cache, or compiled on a first run) by one small solve, so
-that the forked workers share these pages instead of building them each.
+(from numba's disk cache, or compiled on a first run) by a short trace and
+one adaptive shot, so that the forked workers share these pages instead of
+building them each.
 Nothing here may raise: the fork server ignores only ImportError, and a
 worker that finds something missing simply loads it itself.
 """
