@@ -19,8 +19,11 @@ except Exception:  # noqa: BLE001
     pass
 
 try:
-    from .numerics.compiled import enabled
+    from .numerics.compiled import enabled, set_scan_threads
 
+    # The workers scan on one thread each; the server must not start numba's
+    # thread pool either (forking a process that runs threads is unsafe).
+    set_scan_threads(1)
     if enabled():
         from .case import default_case
         from .numerics import shooting

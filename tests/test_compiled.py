@@ -258,13 +258,16 @@ def test_kernel_gives_non_finite_values_where_numpy_does(smooth_case):
 
 def test_workers_follow_the_parents_kernel_setting():
     old = compiled.wanted()
+    old_threads = compiled.set_scan_threads(None)
     try:
         compiled.one_thread_per_process(False)
         assert not compiled.enabled()
         compiled.one_thread_per_process(True)
         assert compiled.enabled()
+        assert compiled.scan_threads() == 1
     finally:
         compiled.set_enabled(old)
+        compiled.set_scan_threads(old_threads)
 
 
 def test_a_numba_that_fails_to_import_falls_back_to_numpy(tmp_path):

@@ -31,9 +31,12 @@ def _report():
     from chutecli.numerics.compiled import band, box, newton, scan
 
     kernels = (box.box, band.factor, band.solve, newton.newton_box, scan.rk4_scan, scan.shooting_rhs)
+    from numba.np.ufunc import parallel as numba_parallel
+
     loaded = all(len(k.signatures) > 0 for k in kernels)
     return {"ppid": os.getppid(), "numba": "numba" in sys.modules, "kernels_loaded": loaded,
-            "wanted": compiled.wanted(), "enabled": compiled.enabled()}
+            "wanted": compiled.wanted(), "enabled": compiled.enabled(),
+            "scan_threads": compiled.scan_threads(), "numba_pool": numba_parallel._is_initialized}
 
 
 @needs_forkserver
@@ -52,6 +55,9 @@ def test_workers_start_with_the_kernels_loaded():
         assert r["ppid"] != os.getpid()  # the fork server's child, not ours
         assert r["numba"] and r["kernels_loaded"]
         assert r["wanted"] and r["enabled"]
+        # one process per core: each scans on one thread, and neither the server nor the worker
+        # started numba's thread pool (a fork server running threads would fork unsafely)
+        assert r["scan_threads"] == 1 and not r["numba_pool"]
 
 
 def test_workers_take_the_callers_kernel_setting():

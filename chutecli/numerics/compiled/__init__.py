@@ -26,6 +26,10 @@ kernels inline ``scalar.py``: ``box.py`` and ``scan.py`` therefore carry the
 digest of ``scalar.py`` (``SCALAR_SOURCE_SHA256``), which a test checks, so that
 editing ``scalar.py`` changes them too and no stale compiled code is loaded.
 
+The RK4 scan uses one thread per core (numba's thread pool, made fork-safe
+by :func:`prefer_fork_safe_threading`); ``NUMBA_NUM_THREADS=1`` or
+:func:`set_scan_threads` keeps it to one.
+
 Set the environment variable ``CHUTECLI_KERNELS=numpy`` to use the pure-numpy
 path throughout (the kernels are also skipped when numba is not installed).
 """
@@ -42,7 +46,7 @@ import os
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 _state = {"on": HAVE_NUMBA and os.environ.get("CHUTECLI_KERNELS", "numba").strip().lower() != "numpy",
-          "checked": False}
+          "checked": False, "threads": None}
 
 
 def enabled() -> bool:
@@ -91,11 +95,51 @@ def jit(fn=None, **kw):
     return numba.njit(**opts)(fn)
 
 
+def prefer_fork_safe_threading() -> None:
+    """Make numba's thread pool, when it starts, a fork-safe one (unless the user chose one).
+
+    numba picks its threading layer when the first parallel kernel runs: TBB,
+    else OpenMP, else its own "workqueue".  GNU OpenMP, the one found on Linux
+    without TBB, cannot be used again in a child forked after it started, and
+    the package forks (the ``--jobs`` workers, through a fork server).
+    "forksafe" selects TBB or workqueue instead.  A layer named by the user
+    (``NUMBA_THREADING_LAYER``, ``numba.config.THREADING_LAYER``) is kept,
+    and a pool already running is not changed.
+    """
+    import numba
+
+    if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "forksafe"
+
+
+def scan_threads() -> int:
+    """How many threads the compiled RK4 scan may use.
+
+    numba's thread count (``NUMBA_NUM_THREADS``, or ``numba.set_num_threads``
+    in the calling thread: by default one per core), unless
+    :func:`set_scan_threads` fixed it.  Asking numba starts its thread pool,
+    so a fixed count of 1 never does.
+    """
+    if _state["threads"] is not None:
+        return _state["threads"]
+    prefer_fork_safe_threading()
+    import numba
+
+    return numba.get_num_threads()
+
+
+def set_scan_threads(n) -> object:
+    """Fix the scan's thread count (None: follow numba's); returns the old setting."""
+    old = _state["threads"]
+    _state["threads"] = None if n is None else max(1, int(n))
+    return old
+
+
 def one_thread_per_process(kernels_on=None) -> None:
     """Initializer for worker processes: one thread each, and the parent's kernel setting.
 
     The work is already spread over one process per core (``--jobs``), so
-    numba (whose kernels here are serial) is also kept to one thread.  Pass
+    the scan (:func:`scan_threads`) and numba are kept to one thread.  Pass
     ``initargs=(wanted(),)`` so that a parent that switched the kernels off
     with :func:`set_enabled` has workers that do the same (a spawned worker
     otherwise reads only the environment).
@@ -104,9 +148,9 @@ def one_thread_per_process(kernels_on=None) -> None:
 
     if kernels_on is not None:
         set_enabled(kernels_on)
-    if "numba" in sys.modules:
-        import numba
-
-        numba.set_num_threads(1)
-    else:
+    set_scan_threads(1)
+    # Nothing here starts numba's thread pool (numba.set_num_threads would):
+    # with the scan at one thread no kernel uses it.  Should other code start
+    # it in a spawned worker, it gets one thread.
+    if "numba" not in sys.modules:
         os.environ["NUMBA_NUM_THREADS"] = "1"

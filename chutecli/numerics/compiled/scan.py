@@ -11,11 +11,21 @@ The surface state and the base mismatch stay in numpy (once per scan); only
 the step loop is compiled.  Every option of the numpy path is covered: depth
 per trajectory (batched scans), ``include_f4``, ``kinetic_pressure``, lock
 smoothing ≥ 0, any (non-uniform) heights.
+
+The trajectories are independent, and a scan of one depth (145 of them, ~27 ms
+on one core) is most of a cold solve: :func:`integrate` runs scans of two
+blocks or more on numba's thread pool (:func:`rk4_scan_threads`, one thread
+per core unless :func:`chutecli.numerics.compiled.set_scan_threads` or
+``NUMBA_NUM_THREADS`` says otherwise), with results identical to the serial
+kernel.  The ``--jobs`` workers, one process per core, scan on one thread.
 """
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
+from numba import prange
 
 from . import jit
 from . import scalar as s
@@ -70,6 +80,49 @@ def derivatives(z, lnT, G, a, P, smoothing, consts):
     return dz, dlnT, dG, du
 
 
+@jit(inline="always")
+def _trajectory(m, y0, A, heights, P, smoothing, paths, out):
+    """Integrate trajectory m of :func:`rk4_scan`, writing out[:, m] (and paths[:, :, m] if kept)."""
+    K = heights.shape[0] - 1
+    keep = paths.shape[0] > 0
+    nan = np.nan
+    a = A[m]
+    consts = depth_constants(a, P)
+    z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
+    if keep:
+        paths[0, 0, m] = z
+        paths[0, 1, m] = lnT
+        paths[0, 2, m] = G
+        paths[0, 3, m] = u
+    for j in range(K):
+        h = heights[j + 1] - heights[j]
+        hh = 0.5 * h
+        k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing, consts)
+        k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing, consts)
+        k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing, consts)
+        k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing, consts)
+        h6 = h / 6.0
+        z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
+        lnT = lnT + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+        G = G + h6 * (k1g + 2.0 * k2g + 2.0 * k3g + k4g)
+        u = u + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+        finite = np.isfinite(z) and np.isfinite(lnT) and np.isfinite(G) and np.isfinite(u)
+        if not finite or abs(z) > Z_MAX or abs(lnT) > LNT_MAX:
+            if keep:
+                for i in range(j + 1, K + 1):
+                    for c in range(4):
+                        paths[i, c, m] = nan
+            for c in range(4):
+                out[c, m] = nan
+            return
+        if keep:
+            paths[j + 1, 0, m] = z
+            paths[j + 1, 1, m] = lnT
+            paths[j + 1, 2, m] = G
+            paths[j + 1, 3, m] = u
+    out[0, m], out[1, m], out[2, m], out[3, m] = z, lnT, G, u
+
+
 @jit
 def rk4_scan(y0, A, heights, P, smoothing, paths):
     """Fixed-step RK4 from heights[0] down to heights[-1] for M trajectories.
@@ -92,52 +145,56 @@ def rk4_scan(y0, A, heights, P, smoothing, paths):
     -------
     y : float64 (4, M), the states at heights[-1] (NaN for bad trajectories).
     """
-    M = y0.shape[1]
-    K = heights.shape[0] - 1
-    keep = paths.shape[0] > 0
-    out = np.empty((4, M))
-    nan = np.nan
-    for m in range(M):
-        a = A[m]
-        consts = depth_constants(a, P)
-        z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
-        if keep:
-            paths[0, 0, m] = z
-            paths[0, 1, m] = lnT
-            paths[0, 2, m] = G
-            paths[0, 3, m] = u
-        alive = True
-        for j in range(K):
-            h = heights[j + 1] - heights[j]
-            hh = 0.5 * h
-            k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing, consts)
-            k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing, consts)
-            k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing, consts)
-            k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing, consts)
-            h6 = h / 6.0
-            z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
-            lnT = lnT + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-            G = G + h6 * (k1g + 2.0 * k2g + 2.0 * k3g + k4g)
-            u = u + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-            finite = np.isfinite(z) and np.isfinite(lnT) and np.isfinite(G) and np.isfinite(u)
-            if not finite or abs(z) > Z_MAX or abs(lnT) > LNT_MAX:
-                if keep:
-                    for i in range(j + 1, K + 1):
-                        for c in range(4):
-                            paths[i, c, m] = nan
-                alive = False
-                break
-            if keep:
-                paths[j + 1, 0, m] = z
-                paths[j + 1, 1, m] = lnT
-                paths[j + 1, 2, m] = G
-                paths[j + 1, 3, m] = u
-        if alive:
-            out[0, m], out[1, m], out[2, m], out[3, m] = z, lnT, G, u
-        else:
-            for c in range(4):
-                out[c, m] = nan
+    out = np.empty((4, y0.shape[1]))
+    for m in range(y0.shape[1]):
+        _trajectory(m, y0, A, heights, P, smoothing, paths, out)
     return out
+
+
+@jit(parallel=True)
+def rk4_scan_threads(y0, A, heights, P, smoothing, paths, order):
+    """:func:`rk4_scan` on numba's thread pool, trajectory ``order[k]`` as the k-th.
+
+    The trajectories are independent, so each comes out bit for bit as in the
+    serial kernel.  numba gives each thread one contiguous share of the k's,
+    and the cost of a trajectory varies smoothly with its surface temperature:
+    ``order`` (:func:`thread_order`) deals them out so the shares cost alike.
+    """
+    out = np.empty((4, y0.shape[1]))
+    for k in prange(order.shape[0]):
+        _trajectory(order[k], y0, A, heights, P, smoothing, paths, out)
+    return out
+
+
+#: Trajectories dealt out together (8 doubles = one 64-byte cache line of ``paths``,
+#: so no two threads write to the same line).
+BLOCK = 8
+
+
+def thread_order(M, threads):
+    """The trajectories 0 … M−1 in blocks of :data:`BLOCK`, dealt round-robin to ``threads`` shares."""
+    block = np.arange(M) // BLOCK
+    return np.lexsort((np.arange(M), block, block % threads)).astype(np.int64)
+
+
+# numba's "workqueue" pool (the fork-safe layer where TBB is missing) aborts
+# the process if two threads launch parallel kernels at once: a caller that
+# runs solves on several threads gets the serial kernel in all but one.
+_POOL = threading.Lock()
+
+
+def _run(y, A, heights, P, smoothing, paths):
+    from . import prefer_fork_safe_threading, scan_threads
+
+    M = y.shape[1]
+    threads = min(scan_threads(), M // BLOCK) if M >= 2 * BLOCK else 1
+    if threads > 1 and _POOL.acquire(blocking=False):
+        try:
+            prefer_fork_safe_threading()  # before numba's pool starts, if this launch starts it
+            return rk4_scan_threads(y, A, heights, P, smoothing, paths, thread_order(M, threads))
+        finally:
+            _POOL.release()
+    return rk4_scan(y, A, heights, P, smoothing, paths)
 
 
 def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
@@ -156,7 +213,7 @@ def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
     P = depthless_parameters(prm)
     heights = np.ascontiguousarray(heights, dtype=float)
     paths = np.empty((heights.size if return_paths else 0, 4, M))
-    out = rk4_scan(y, A, heights, P, float(smoothing), paths)
+    out = _run(y, A, heights, P, float(smoothing), paths)
     out = out.reshape((4,) + shape)
     if return_paths:
         return out, paths.reshape((heights.size, 4) + shape)
