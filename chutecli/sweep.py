@@ -198,8 +198,9 @@ def _on_trace_grid(seed, family: ChuteFamily, case):
         return seed.state
     prm = family.prm.with_depth(seed.H_over_d)
     x0 = interpolate_state(seed.state, seed_grid, family.grid, prm)
-    res = DiscreteProblem(prm, family.grid, NewtonOptions(tol=case.numerics.tolerance,
-                                                          maxiter=case.numerics.max_iterations)).solve(x0)
+    options = NewtonOptions(tol=case.numerics.tolerance, maxiter=case.numerics.max_iterations,
+                            lock_smoothing=family.smoothing)
+    res = DiscreteProblem(prm, family.grid, options).solve(x0)
     return res.x if res.converged else None
 
 

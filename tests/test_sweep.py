@@ -148,6 +148,27 @@ def test_traced_points_satisfy_the_equations_and_survive_refinement():
         assert abs(q1 - q0) < 0.02 * abs(q0)  # the N = 81 → 161 discretisation error is ~0.5 %
 
 
+def test_a_seed_moved_to_the_trace_grid_solves_the_traced_equations():
+    """Seeds from the asymptotic-surface solver live on their own clustered grid and are
+    re-converged on the trace's grid before tracing.  With lock smoothing that must be the
+    smoothed system the trace follows (it was the exact kink: residual 0.4 in the family)."""
+    import chutecli
+    from chutecli.case import default_case
+    from chutecli.sweep import _on_trace_grid, trace_grid
+
+    case = apply_overrides(default_case(), ["model.free_surface=asymptotic", "numerics.lock_smoothing=1e-2"])
+    seed = chutecli.solve(case, grid_points=41)
+    assert seed.locked_fraction > 0.5  # so smoothing changes the equations
+    family = ChuteFamily(case.flow_parameters(), trace_grid(case, 41), case.numerics.lock_smoothing)
+    assert ds.Grid(seed.Y) != family.grid
+    x = _on_trace_grid(seed, family, case)
+    assert x is not None
+    p = np.log(seed.H_over_d)
+    assert np.max(np.abs(family.residual(x, p))) <= case.numerics.tolerance
+    exact = ChuteFamily(family.prm, family.grid, 0.0)
+    assert np.max(np.abs(exact.residual(x, p))) > 1e3 * case.numerics.tolerance
+
+
 # ---------------------------------------------------------------------------
 # Golden files: a small, fast sweep of each bundled case.  Regenerate only on
 # purpose: pytest tests/test_sweep.py -k golden --force-regen
