@@ -383,8 +383,12 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
     if not todo:
         return finished
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    # numba compiles the kernels on a machine's first run (then loads them from
+    # its disk cache): up to a minute with nothing finished, which should not
+    # look like a hang.
+    first_run = "the first run on a machine compiles the kernels: up to a minute"
     with Progress(*columns, console=err, transient=False) as bar:
-        task = bar.add_task(f"sweep {case.name}", total=len(todo))
+        task = bar.add_task(f"sweep {case.name}: starting ({first_run})", total=len(todo))
         if jobs == 1:
             for th, fp in todo:
                 def note(msg, th=th):
@@ -398,11 +402,13 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
 
             from .parallel import process_pool
 
-            with process_pool(min(jobs, len(todo))) as pool:
+            k = min(jobs, len(todo))
+            with process_pool(k) as pool:
                 futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp)
                            for th, fp in todo}
-                bar.update(task, description=f"sweep {case.name} ({min(jobs, len(todo))} processes)")
+                bar.update(task, description=f"sweep {case.name}: starting {k} processes ({first_run})")
                 for fut in as_completed(futures):
+                    bar.update(task, description=f"sweep {case.name} ({k} processes)")
                     th, fp = futures[fut]
                     res = fut.result()
                     write(res, target, fp)
