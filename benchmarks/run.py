@@ -243,6 +243,17 @@ def section0(opts):
         res[f"cold_solve_N{n}"] = {**stats(ts), "mdot_star": sol.flow_rate, "n_solutions_found": sol.n_solutions_found}
         rows.append([f"cold solve chutecli.solve(case), {label}", ms(np.median(ts)), len(ts),
                      f"ṁ* = {sol.flow_rate:.6g}; scan found {sol.n_solutions_found}"])
+    # the same on one thread: the compiled scan is the only part on numba's thread pool
+    res["scan_threads"] = compiled.scan_threads() if compiled.enabled() else 1
+    if compiled.enabled():
+        old_threads = compiled.set_scan_threads(1)
+        try:
+            ts, sol = time_repeats(lambda: chutecli.solve(case), opts.cold_repeats)
+        finally:
+            compiled.set_scan_threads(old_threads)
+        res[f"cold_solve_one_thread_N{case.numerics.grid_points}"] = stats(ts)
+        rows.append([f"cold solve, the scan on one thread, N = {case.numerics.grid_points}", ms(np.median(ts)),
+                     len(ts), "set_scan_threads(1), as in a --jobs worker"])
     # the scan alone
     prm = case.flow_parameters()
     grid81 = ds.Grid.uniform(N_PAPER)
@@ -956,7 +967,8 @@ def section3(opts):
                      f"{r['sum_inclination_seconds']:.1f} s"])
     log(table(["run", "wall", "CPU", "Σ inclination time"], rows, "\n3b. Wall time"))
     log(f"  with the --jobs 1 per-inclination times, two truly parallel workers could at best finish in "
-        f"{runs['jobs1']['two_worker_makespan_s']:.1f} s of compute (longest-first schedule) plus start-up")
+        f"{runs['jobs1']['two_worker_makespan_s']:.1f} s of compute (longest-first schedule) plus start-up "
+        "(roughly: --jobs 1 scans on both cores, a --jobs 2 worker on one)")
     return runs
 
 
@@ -1130,10 +1142,13 @@ def verdicts(res):
         c = s0[f"cold_solve_N{chutecli.default_case().numerics.grid_points}"]["median"] * 1e3
         c81 = s0["cold_solve_N81"]["median"] * 1e3
         nfg = s0["newton_from_scan_guess_N81"]["median"] * 1e3
+        c1 = s0.get(f"cold_solve_one_thread_N{chutecli.default_case().numerics.grid_points}", {}).get("median")
+        one = "" if c1 is None else f"; scan on one thread {c1 * 1e3:.0f} ms"
         add("cold solve chutecli.solve(case)", "≤ 30 ms",
-            f"{c:.0f} ms (case N = 161), {c81:.0f} ms (N = 81); Newton from the scan guess alone {nfg:.1f} ms (N = 81)",
+            f"{c:.0f} ms (case N = 161), {c81:.0f} ms (N = 81); Newton from the scan guess alone {nfg:.1f} ms (N = 81)"
+            + one,
             c <= TARGETS["cold_solve_ms_max"],
-            f"the scan takes {s0['scan_only']['median'] * 1e3:.0f} ms of it")
+            f"the scan takes {s0['scan_only']['median'] * 1e3:.0f} ms of it, on {s0.get('scan_threads', 1)} thread(s)")
     s3 = res.get("section3")
     if s3:
         w = s3["jobs2"]["wall_s"]
@@ -1168,6 +1183,16 @@ def verdicts(res):
     return out
 
 
+def numba_threading_layer():
+    """The layer numba's thread pool (the scan's) runs on in this process; None if it never started."""
+    try:
+        import numba
+        from numba.np.ufunc import parallel as numba_parallel
+    except ImportError:
+        return None
+    return numba.threading_layer() if numba_parallel._is_initialized else None
+
+
 def environment():
     env = {"python": sys.version.split()[0], "platform": platform.platform(), "machine": platform.machine(),
            "cpu_count": os.cpu_count(), "numpy": np.__version__, "chutecli": getattr(chutecli, "__version__", "?"),
@@ -1180,6 +1205,7 @@ def environment():
     try:
         import numba
         env["numba"] = numba.__version__
+        env["numba_num_threads"] = numba.config.NUMBA_NUM_THREADS
     except ImportError:
         env["numba"] = None
     try:
@@ -1198,7 +1224,8 @@ def environment():
 
 DEFINITIONS = {
     "cold solve": "chutecli.solve(case) from nothing: the surface-temperature scan (145 surface temperatures, "
-                  "400 RK4 steps each, refined in gaps; one thread) that finds every solution at this depth, "
+                  "400 RK4 steps each, refined in gaps; on numba's thread pool, one thread per core, with the kernels) "
+                  "that finds every solution at this depth, "
                   "Newton from each "
                   "bracket, choice of the loose one. Default case: smooth, 16°, H/d = 20, N = 161.",
     "Newton from the scan guess": "DiscreteProblem.solve(x0) with x0 the scan bracket profile of the loose solution "
@@ -1281,6 +1308,7 @@ def main(argv=None):
     if "6" in sections:
         res["section6"] = section6(opts)
     res["verdicts"] = verdicts(res)
+    env["numba_threading_layer"] = numba_threading_layer()
     res["benchmark_wall_s"] = time.perf_counter() - t_start
     res["benchmark_process_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 

@@ -26,9 +26,10 @@ kernels inline ``scalar.py``: ``box.py`` and ``scan.py`` therefore carry the
 digest of ``scalar.py`` (``SCALAR_SOURCE_SHA256``), which a test checks, so that
 editing ``scalar.py`` changes them too and no stale compiled code is loaded.
 
-The RK4 scan uses one thread per core (numba's thread pool, made fork-safe
-by :func:`prefer_fork_safe_threading`); ``NUMBA_NUM_THREADS=1`` or
-:func:`set_scan_threads` keeps it to one.
+The RK4 scan uses one thread per core (numba's thread pool, with the
+threading layer numba chooses); ``CHUTECLI_SCAN_THREADS=1`` or
+:func:`set_scan_threads` keeps it to one without touching numba's settings.
+A process forked from one that has used the kernels scans on one thread.
 
 Set the environment variable ``CHUTECLI_KERNELS=numpy`` to use the pure-numpy
 path throughout (the kernels are also skipped when numba is not installed).
@@ -38,6 +39,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import threading
 
 # numba is optional: everything works (more slowly) without it.  It is only
 # looked for here, not imported: importing it costs ~0.5 s and ~50 MB, which a
@@ -95,44 +97,77 @@ def jit(fn=None, **kw):
     return numba.njit(**opts)(fn)
 
 
-def prefer_fork_safe_threading() -> None:
-    """Make numba's thread pool, when it starts, a fork-safe one (unless the user chose one).
+def _threads_from_environment():
+    raw = os.environ.get("CHUTECLI_SCAN_THREADS", "").strip()
+    if not raw:
+        return None
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        import warnings
 
-    numba picks its threading layer when the first parallel kernel runs: TBB,
-    else OpenMP, else its own "workqueue".  GNU OpenMP, the one found on Linux
-    without TBB, cannot be used again in a child forked after it started, and
-    the package forks (the ``--jobs`` workers, through a fork server).
-    "forksafe" selects TBB or workqueue instead.  A layer named by the user
-    (``NUMBA_THREADING_LAYER``, ``numba.config.THREADING_LAYER``) is kept,
-    and a pool already running is not changed.
-    """
-    import numba
+        warnings.warn(f"chutecli: CHUTECLI_SCAN_THREADS={raw!r} is not a whole number >= 1; ignored",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return n
 
-    if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
-        numba.config.THREADING_LAYER = "forksafe"
+
+_state["threads"] = _threads_from_environment()
+
+#: Held while a scan runs on numba's thread pool.  numba's own "workqueue"
+#: layer (used where neither TBB nor OpenMP is found) aborts the process if two
+#: threads launch parallel kernels at once; a scan that finds the pool busy
+#: runs serially instead.
+scan_pool_lock = threading.Lock()
 
 
 def scan_threads() -> int:
     """How many threads the compiled RK4 scan may use.
 
-    numba's thread count (``NUMBA_NUM_THREADS``, or ``numba.set_num_threads``
-    in the calling thread: by default one per core), unless
-    :func:`set_scan_threads` fixed it.  Asking numba starts its thread pool,
-    so a fixed count of 1 never does.
+    ``CHUTECLI_SCAN_THREADS`` or :func:`set_scan_threads` if set; else numba's
+    thread count (``NUMBA_NUM_THREADS``, by default one per core, or what
+    ``numba.set_num_threads`` set in the calling thread).  1 in a process
+    forked from one that had loaded the kernels (see :func:`_forked_child`).
+    Asking does not start numba's thread pool: only a threaded scan does.
     """
     if _state["threads"] is not None:
         return _state["threads"]
-    prefer_fork_safe_threading()
+    if not _state["on"]:
+        return 1
     import numba
 
-    return numba.get_num_threads()
+    try:
+        from numba.np.ufunc import parallel
+
+        started = parallel._is_initialized
+    except (ImportError, AttributeError):  # numba's internals moved: asking starts the pool
+        started = True
+    return numba.get_num_threads() if started else numba.config.NUMBA_NUM_THREADS
 
 
 def set_scan_threads(n) -> object:
-    """Fix the scan's thread count (None: follow numba's); returns the old setting."""
+    """Fix the scan's thread count, at most numba's (None: follow numba's); returns the old setting."""
     old = _state["threads"]
     _state["threads"] = None if n is None else max(1, int(n))
     return old
+
+
+def _forked_child() -> None:
+    """After os.fork: scan on one thread.
+
+    numba's thread pool, if the parent started it, may be unusable in the
+    child (GNU OpenMP kills a forked child that uses it), and a forked child is
+    usually one of several workers sharing the cores anyway.  The lock may have
+    been copied while held by a thread that does not exist in the child.
+    """
+    global scan_pool_lock
+    _state["threads"] = 1
+    scan_pool_lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forked_child)
 
 
 def one_thread_per_process(kernels_on=None) -> None:
@@ -150,7 +185,8 @@ def one_thread_per_process(kernels_on=None) -> None:
         set_enabled(kernels_on)
     set_scan_threads(1)
     # Nothing here starts numba's thread pool (numba.set_num_threads would):
-    # with the scan at one thread no kernel uses it.  Should other code start
-    # it in a spawned worker, it gets one thread.
+    # with the scan at one thread no kernel of the package uses it.  (In a
+    # spawned worker, which has not imported numba yet, the pool that other
+    # code might start gets one thread.)
     if "numba" not in sys.modules:
         os.environ["NUMBA_NUM_THREADS"] = "1"

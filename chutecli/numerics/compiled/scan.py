@@ -14,15 +14,13 @@ smoothing ≥ 0, any (non-uniform) heights.
 
 The trajectories are independent, and a scan of one depth (145 of them, ~27 ms
 on one core) is most of a cold solve: :func:`integrate` runs scans of two
-blocks or more on numba's thread pool (:func:`rk4_scan_threads`, one thread
-per core unless :func:`chutecli.numerics.compiled.set_scan_threads` or
-``NUMBA_NUM_THREADS`` says otherwise), with results identical to the serial
-kernel.  The ``--jobs`` workers, one process per core, scan on one thread.
+blocks or more on numba's thread pool (:func:`rk4_scan_threads`, as many
+threads as :func:`chutecli.numerics.compiled.scan_threads` allows), with
+results identical to the serial kernel.  The ``--jobs`` workers, one
+process per core, scan on one thread.
 """
 
 from __future__ import annotations
-
-import threading
 
 import numpy as np
 from numba import prange
@@ -166,9 +164,10 @@ def rk4_scan_threads(y0, A, heights, P, smoothing, paths, order):
     return out
 
 
-#: Trajectories dealt out together (8 doubles = one 64-byte cache line of ``paths``,
-#: so no two threads write to the same line).
-BLOCK = 8
+#: Trajectories dealt out together: 16 doubles of each row of ``paths`` (two
+#: cache lines, or three where a row does not start on a line), so threads
+#: share a line only at the edges of blocks.
+BLOCK = 16
 
 
 def thread_order(M, threads):
@@ -177,23 +176,51 @@ def thread_order(M, threads):
     return np.lexsort((np.arange(M), block, block % threads)).astype(np.int64)
 
 
-# numba's "workqueue" pool (the fork-safe layer where TBB is missing) aborts
-# the process if two threads launch parallel kernels at once: a caller that
-# runs solves on several threads gets the serial kernel in all but one.
-_POOL = threading.Lock()
+_warned = []
+
+
+def _pool_threads(threads):
+    """Cap numba's thread count for this thread at ``threads``; returns the old count, or None if
+    numba's thread pool cannot start (a threading layer that does not load: the scan goes serial)."""
+    import numba
+
+    try:
+        old = numba.get_num_threads()  # starts the pool on first use
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    except (ValueError, RuntimeError, OSError) as exc:
+        from . import set_scan_threads
+
+        set_scan_threads(1)
+        if not _warned:
+            _warned.append(True)
+            import warnings
+
+            warnings.warn(f"chutecli: numba's thread pool is unavailable ({type(exc).__name__}: {exc}); "
+                          "the scan runs on one thread", RuntimeWarning, stacklevel=4)
+        return None
+    return old
 
 
 def _run(y, A, heights, P, smoothing, paths):
-    from . import prefer_fork_safe_threading, scan_threads
+    from . import scan_threads
 
     M = y.shape[1]
-    threads = min(scan_threads(), M // BLOCK) if M >= 2 * BLOCK else 1
-    if threads > 1 and _POOL.acquire(blocking=False):
-        try:
-            prefer_fork_safe_threading()  # before numba's pool starts, if this launch starts it
-            return rk4_scan_threads(y, A, heights, P, smoothing, paths, thread_order(M, threads))
-        finally:
-            _POOL.release()
+    threads = min(scan_threads(), M // BLOCK)
+    if threads > 1:
+        from . import scan_pool_lock as lock
+
+        if lock.acquire(blocking=False):
+            try:
+                old = _pool_threads(threads)
+                if old is not None:
+                    import numba
+
+                    try:
+                        return rk4_scan_threads(y, A, heights, P, smoothing, paths, thread_order(M, threads))
+                    finally:
+                        numba.set_num_threads(old)
+            finally:
+                lock.release()
     return rk4_scan(y, A, heights, P, smoothing, paths)
 
 
