@@ -12,10 +12,19 @@ needs_numba = pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not i
 
 
 @contextmanager
-def kernels(on):
-    """Kernels on (True) or off (False) inside the block, the previous setting restored after."""
-    old = compiled.set_enabled(on)
+def _setting(setter, value):
+    old = setter(value)
     try:
         yield
     finally:
-        compiled.set_enabled(old)
+        setter(old)
+
+
+def kernels(on):
+    """Kernels on (True) or off (False) inside the block, the previous setting restored after."""
+    return _setting(compiled.set_enabled, on)
+
+
+def scan_threads(n):
+    """The scan's thread count fixed at n (None: numba's) inside the block, restored after."""
+    return _setting(compiled.set_scan_threads, n)

@@ -13,27 +13,17 @@ import subprocess
 import sys
 import textwrap
 import threading
-from contextlib import contextmanager
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from chutecli.numerics import compiled, shooting
-from kernel_support import kernels, needs_numba
+from kernel_support import kernels, needs_numba, scan_threads
 
 pytestmark = needs_numba
 
 LNT = np.linspace(-60.0, 12.0, 145)
-
-
-@contextmanager
-def scan_threads(n):
-    old = compiled.set_scan_threads(n)
-    try:
-        yield
-    finally:
-        compiled.set_scan_threads(old)
 
 
 @pytest.fixture

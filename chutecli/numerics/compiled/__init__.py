@@ -128,8 +128,8 @@ def scan_threads() -> int:
 
     ``CHUTECLI_SCAN_THREADS`` or :func:`set_scan_threads` if set; else numba's
     thread count (``NUMBA_NUM_THREADS``, by default one per core, or what
-    ``numba.set_num_threads`` set in the calling thread).  1 in a process
-    forked from one that had loaded the kernels (see :func:`_forked_child`).
+    ``numba.set_num_threads`` set in the calling thread).  1 in a child made
+    by os.fork after this package was imported (see :func:`_forked_child`).
     Asking does not start numba's thread pool: only a threaded scan does.
     """
     if _state["threads"] is not None:
