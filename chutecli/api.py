@@ -342,3 +342,18 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     from dataclasses import replace
 
     return replace(chosen, start=start, n_solutions_found=len(solutions))
+
+
+def discretisation_error(case, sol: Solution):
+    """Estimated grid error of a solution of ``case`` (:func:`chutecli.analysis.accuracy.grid_error`).
+
+    The coarse solve uses the case's Newton options (tolerance, lock
+    smoothing).  Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`,
+    or None for a Picard solution (its scheme is not the one the coarse Newton
+    solve discretises) or where no nested grid exists (even N).
+    """
+    from .analysis.accuracy import grid_error
+
+    if case.numerics.method == "picard":
+        return None
+    return grid_error(sol, _problem(case, sol.parameters, sol.grid_points).options)

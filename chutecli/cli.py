@@ -16,7 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
-from .api import SolverError, solve as solve_case
+from .api import SolverError, discretisation_error, solve as solve_case
 from .case import START_STRATEGIES, CaseError, apply_overrides, default_case, load_case
 
 app = typer.Typer(
@@ -152,15 +152,16 @@ def solve(
         except CaseError as exc:
             _fail(str(exc))
 
+    accuracy = discretisation_error(case, sol)
     with staged_directory(target) as stage:
         profile_frame(sol).to_csv(stage / "profile.csv", index=False, float_format="%.10g")
-        write_atomic(stage / "summary.json", to_json(summary_dict(sol, case)))
+        write_atomic(stage / "summary.json", to_json(summary_dict(sol, case, accuracy)))
         if plot and case.output.plot:
             from .output.figures import plot_profile
 
             plot_profile(sol, stage / "profile.png", title=case.name)
 
-    _print_solution(case, sol, target, wrote_plot=plot and case.output.plot)
+    _print_solution(case, sol, target, wrote_plot=plot and case.output.plot, accuracy=accuracy)
 
 
 def _solve_many(case, target: Path, grid_points, plot, mdot):
@@ -209,7 +210,11 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
               f"{', .png' if plot else ''})", highlight=False)
 
 
-def _print_solution(case, sol, target: Path, wrote_plot: bool):
+#: Estimated relative grid error of ṁ*, m_T* or u*_slip above which `chute solve` says to refine.
+GRID_ERROR_WARN = 0.01
+
+
+def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
     table = Table(title=f"{case.name}: θ = {sol.theta_deg:g}°, H/d = {sol.H_over_d:g}", title_justify="left")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -224,9 +229,20 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool):
         ("regime", sol.regime, ""),
         ("converged", f"yes, residual {sol.residual_norm:.1e} in {sol.iterations} Newton steps", f"N = {sol.grid_points}"),
     ]
+    if accuracy is not None:
+        rows.append(("grid error (est.)",
+                     f"ṁ* {100 * accuracy.flow_rate:+.2g} %, m_T* {100 * accuracy.holdup:+.2g} %",
+                     f"Richardson, N = {accuracy.grid_points} against {accuracy.coarse_grid_points}"))
     for row in rows:
         table.add_row(*row)
     out.print(table)
+    if accuracy is not None:
+        worst = max(("ṁ*", accuracy.flow_rate), ("m_T*", accuracy.holdup), ("u*_slip", accuracy.slip_velocity),
+                    key=lambda kv: abs(kv[1]) if np.isfinite(kv[1]) else -1.0)
+        if abs(worst[1]) > GRID_ERROR_WARN:
+            err.print(f"[yellow]warning:[/] the estimated discretisation error of {worst[0]} is "
+                      f"{100 * worst[1]:+.2g} % at N = {sol.grid_points}; refine the grid "
+                      f"(-n {2 * sol.grid_points - 1} should give about a quarter of it).", highlight=False)
     others = sol.n_solutions_found - 1
     if sol.start in ("loose", "dense"):
         lowest = "lowest" if sol.start == "loose" else "highest"

@@ -96,6 +96,26 @@ def test_default_run_writes_the_three_files_into_chute_out(default_run):
     assert [p.name for p in cwd.iterdir()] == ["chute-out"]
 
 
+def test_default_run_reports_its_grid_error(default_run, default_summary):
+    """summary.json and the table carry the Richardson estimate (analysis/accuracy.py, tested
+    against N = 1281 in test_accuracy.py); at 0.2 % in ṁ* there is no warning."""
+    est = default_summary["discretisation_error_estimate"]
+    assert est["grid_points"] == 161 and est["coarse_grid_points"] == 81
+    assert 0.001 < est["flow_rate"] < 0.004
+    assert "grid error (est.)" in plain(default_run[0].stdout)
+    assert "warning" not in plain(default_run[0].stderr)
+
+
+def test_a_large_grid_error_is_a_warning(tmp_path):
+    """Thick block on a thin shear layer: ṁ* ~2 % off at N = 161 (README); the run says to refine."""
+    result = invoke(["solve", SMOOTH, "--hd", "60", "--no-plot", "--out", tmp_path / "o"])
+    assert result.exit_code == 0, result.stderr
+    lines = " ".join(err_lines(result))
+    assert "estimated discretisation error of ṁ* is +1.9 % at N = 161" in lines
+    assert "-n 321" in lines
+    assert summary_of(tmp_path / "o")["discretisation_error_estimate"]["flow_rate"] == pytest.approx(0.019, abs=2e-3)
+
+
 def test_default_profile_csv(default_profile, default_summary):
     df = default_profile
     missing = [c for c in PROFILE_REQUIRED if c not in df.columns]

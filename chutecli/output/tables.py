@@ -74,9 +74,14 @@ def _layer_frame(sol: Solution) -> pd.DataFrame:
     })
 
 
-def summary_dict(sol: Solution, case) -> dict:
-    """summary.json: headline numbers, how the solve went, and what was solved."""
+def summary_dict(sol: Solution, case, grid_error=None) -> dict:
+    """summary.json: headline numbers, how the solve went, and what was solved.
+
+    ``grid_error``: a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`
+    to record (``chute solve`` estimates it); omitted when None.
+    """
     head = sol.headline()
+    extra = {} if grid_error is None else {"discretisation_error_estimate": grid_error.as_dict()}
     return {
         "case": case.name,
         "theta_deg": sol.theta_deg,
@@ -89,6 +94,7 @@ def summary_dict(sol: Solution, case) -> dict:
         "start": sol.start,
         "n_solutions_found": sol.n_solutions_found,
         "ln_T_star_top": sol.ln_T_top,
+        **extra,
         "model": sol.model,
         "case_parameters": case.to_dict(),
         "units": {
