@@ -344,16 +344,28 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     return replace(chosen, start=start, n_solutions_found=len(solutions))
 
 
-def discretisation_error(case, sol: Solution):
-    """Estimated grid error of a solution of ``case`` (:func:`chutecli.analysis.accuracy.grid_error`).
+def discretisation_error(case, sol: Solution, grid_points=None):
+    """Estimated grid error of a solution of ``case`` (:mod:`chutecli.analysis.accuracy`).
 
-    The coarse solve uses the case's Newton options (tolerance, lock
-    smoothing).  Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`,
-    or None for a Picard solution (its scheme is not the one the coarse Newton
-    solve discretises) or where no nested grid exists (even N).
+    The coarse grid is of the solve's own family with (n + 1)/2 points
+    (uniform, or :func:`clustered_grid` under the asymptotic surface), and the
+    coarse solve uses the case's Newton options (tolerance, lock smoothing).
+    ``grid_points``: the n the solve was given (default: the case's).
+    Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`; where
+    none can be made (a Picard solution, whose scheme the coarse Newton solve
+    does not discretise; too few points; no coarse solution) it says why.
     """
-    from .analysis.accuracy import grid_error
+    from .analysis.accuracy import grid_error, unavailable
 
+    n = int(grid_points or case.numerics.grid_points)
     if case.numerics.method == "picard":
-        return None
-    return grid_error(sol, _problem(case, sol.parameters, sol.grid_points).options)
+        return unavailable(n, "not estimated for method picard")
+    n_c = (n + 1) // 2
+    if n_c < 3:
+        return unavailable(n, f"too few grid points ({n}) for a coarser grid")
+    prm = sol.parameters
+    if prm.free_surface == "asymptotic":
+        coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)
+    else:
+        coarse = ds.Grid.uniform(n_c)
+    return grid_error(sol, coarse, (n - 1) / (n_c - 1), n, _problem(case, prm, n).options, n_c)

@@ -152,7 +152,7 @@ def solve(
         except CaseError as exc:
             _fail(str(exc))
 
-    accuracy = discretisation_error(case, sol)
+    accuracy = discretisation_error(case, sol, grid_points)
     with staged_directory(target) as stage:
         profile_frame(sol).to_csv(stage / "profile.csv", index=False, float_format="%.10g")
         write_atomic(stage / "summary.json", to_json(summary_dict(sol, case, accuracy)))
@@ -210,8 +210,20 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
               f"{', .png' if plot else ''})", highlight=False)
 
 
-#: Estimated relative grid error of ṁ*, m_T* or u*_slip above which `chute solve` says to refine.
+#: Estimated relative grid error (of ṁ*, m_T*, u*_slip or T*(1)) above which `chute solve` says to refine.
 GRID_ERROR_WARN = 0.01
+
+
+def _percent(x) -> str:
+    """A relative error as a signed percentage, without exponents."""
+    p = 100.0 * x
+    if not np.isfinite(p):
+        return "n/a"
+    return f"{p:+.0f} %" if abs(p) >= 10 else f"{p:+#.2g} %"
+
+
+#: How the table and the warnings name the quantities of a grid-error estimate.
+ERROR_LABELS = {"mdot_star": "ṁ*", "m_T_star": "m_T*", "u_slip_star": "u*_slip", "T_star_top": "T*(1)"}
 
 
 def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
@@ -230,19 +242,24 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
         ("converged", f"yes, residual {sol.residual_norm:.1e} in {sol.iterations} Newton steps", f"N = {sol.grid_points}"),
     ]
     if accuracy is not None:
-        rows.append(("grid error (est.)",
-                     f"ṁ* {100 * accuracy.flow_rate:+.2g} %, m_T* {100 * accuracy.holdup:+.2g} %",
-                     f"Richardson, N = {accuracy.grid_points} against {accuracy.coarse_grid_points}"))
+        if accuracy.available:
+            value = ", ".join(f"{label} {_percent(accuracy.errors[q])}" for q, label in ERROR_LABELS.items())
+            meaning = f"Richardson, -n {accuracy.grid_points} against {accuracy.coarse_grid_points}"
+        else:
+            value, meaning = "not available", accuracy.reason
+        rows.append(("grid error (est.)", value, meaning))
     for row in rows:
         table.add_row(*row)
     out.print(table)
     if accuracy is not None:
-        worst = max(("ṁ*", accuracy.flow_rate), ("m_T*", accuracy.holdup), ("u*_slip", accuracy.slip_velocity),
-                    key=lambda kv: abs(kv[1]) if np.isfinite(kv[1]) else -1.0)
-        if abs(worst[1]) > GRID_ERROR_WARN:
-            err.print(f"[yellow]warning:[/] the estimated discretisation error of {worst[0]} is "
-                      f"{100 * worst[1]:+.2g} % at N = {sol.grid_points}; refine the grid "
-                      f"(-n {2 * sol.grid_points - 1} should give about a quarter of it).", highlight=False)
+        worst = accuracy.worst()
+        if worst is not None and abs(worst[1]) > GRID_ERROR_WARN:
+            err.print(f"[yellow]warning:[/] the estimated discretisation error of {ERROR_LABELS[worst[0]]} is "
+                      f"{_percent(worst[1])} with -n {accuracy.grid_points}; refine the grid "
+                      f"(-n {2 * accuracy.grid_points - 1} should give about a quarter of it).", highlight=False)
+        elif not accuracy.available and case.numerics.method != "picard":
+            err.print(f"[yellow]warning:[/] could not estimate the discretisation error: {accuracy.reason}; "
+                      f"compare with -n {2 * accuracy.grid_points - 1}.", highlight=False)
     others = sol.n_solutions_found - 1
     if sol.start in ("loose", "dense"):
         lowest = "lowest" if sol.start == "loose" else "highest"

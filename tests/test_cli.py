@@ -98,22 +98,44 @@ def test_default_run_writes_the_three_files_into_chute_out(default_run):
 
 def test_default_run_reports_its_grid_error(default_run, default_summary):
     """summary.json and the table carry the Richardson estimate (analysis/accuracy.py, tested
-    against N = 1281 in test_accuracy.py); at 0.2 % in ṁ* there is no warning."""
+    against n = 1281 in test_accuracy.py); at 0.2 % in ṁ* there is no warning."""
     est = default_summary["discretisation_error_estimate"]
     assert est["grid_points"] == 161 and est["coarse_grid_points"] == 81
-    assert 0.001 < est["flow_rate"] < 0.004
+    assert 0.001 < est["mdot_star"] < 0.004
+    assert set(est) >= {"m_T_star", "mdot_star", "u_slip_star", "T_star_top", "meaning"} and "reason" not in est
     assert "grid error (est.)" in plain(default_run[0].stdout)
     assert "warning" not in plain(default_run[0].stderr)
 
 
 def test_a_large_grid_error_is_a_warning(tmp_path):
-    """Thick block on a thin shear layer: ṁ* ~2 % off at N = 161 (README); the run says to refine."""
+    """Thick block on a thin shear layer: ṁ* ~2 % off at n = 161 (README); the run says to refine.
+    (The worst quantity here is T*(1), 2.9 %.)"""
     result = invoke(["solve", SMOOTH, "--hd", "60", "--no-plot", "--out", tmp_path / "o"])
     assert result.exit_code == 0, result.stderr
     lines = " ".join(err_lines(result))
-    assert "estimated discretisation error of ṁ* is +1.9 % at N = 161" in lines
+    assert "estimated discretisation error of T*(1) is +2.9 % with -n 161" in lines
     assert "-n 321" in lines
-    assert summary_of(tmp_path / "o")["discretisation_error_estimate"]["flow_rate"] == pytest.approx(0.019, abs=2e-3)
+    est = summary_of(tmp_path / "o")["discretisation_error_estimate"]
+    assert est["mdot_star"] == pytest.approx(0.019, abs=2e-3)
+
+
+def test_an_unavailable_grid_error_says_why(tmp_path):
+    """Near a fold (dense start just below H/d ≈ 10 at n = 41) the coarse grid has no solution:
+    a warning with the reason, "not available" in the table, the reason in summary.json."""
+    result = invoke(["solve", SMOOTH, "--hd", "9.98", "--start", "dense", "-n", "41", "--no-plot",
+                     "--out", tmp_path / "o"])
+    assert result.exit_code == 0, result.stderr
+    assert "could not estimate the discretisation error" in " ".join(err_lines(result))
+    assert "not available" in plain(result.stdout)
+    est = summary_of(tmp_path / "o")["discretisation_error_estimate"]
+    assert est["mdot_star"] is None and "did not converge" in est["reason"]
+
+
+def test_picard_solutions_have_no_grid_error_and_no_warning(tmp_path):
+    result = invoke(["solve", "--method", "picard", "-n", "41", "--no-plot", "--out", tmp_path / "o"])
+    assert result.exit_code == 0, result.stderr
+    assert "warning" not in plain(result.stderr)
+    assert "picard" in summary_of(tmp_path / "o")["discretisation_error_estimate"]["reason"]
 
 
 def test_default_profile_csv(default_profile, default_summary):

@@ -1,18 +1,22 @@
 """How far a converged solution is from the grid-converged one (Richardson).
 
 The box scheme is second order (MODEL.md §8; observed order 2.00 ± 0.02 in
-``tests/test_convergence.py``), so a quantity q computed on N points and on
-the grid of every other node, q_N and q_c, gives the error of q_N as
+``tests/test_convergence.py``), on uniform grids and on the clustered grids
+of the asymptotic surface alike (every cell shrinks in proportion to
+1/(n − 1), :func:`chutecli.api.clustered_grid`).  A quantity computed with n
+and with n_c points of the same grid family, q_n and q_c, gives the error of
+q_n as
 
-    q_N − q_∞ ≈ −(q_N − q_c) / (2² − 1).
+    q_n − q_∞ ≈ (q_c − q_n) / (r² − 1),   r = (n − 1)/(n_c − 1) ≈ 2.
 
-The coarse solve is Newton from the fine solution restricted to the coarse
-nodes: 2–4 iterations, well under a millisecond at N = 161.  The estimate is
-good where the error is already in its asymptotic range; it is not a bound.
-Measured against N = 1281 it came within 15 % of the true error of m_T*, ṁ*
-and u*_slip at N = 161 for smooth 16° at H/d = 20 and 60 (ṁ* off by 0.2 % and
-1.8 %), rough 19° at H/d = 10 and 60, and smooth 17° at H/d = 5
-(``tests/test_accuracy.py`` checks these).
+The coarse solve is Newton from the fine solution carried to the coarse grid:
+2–4 iterations, about a millisecond at N = 161.  The estimate is good where
+the error is already in its asymptotic range; it is not a bound.  Measured
+against n = 1281 for the eight flows of ``tests/test_accuracy.py`` (uniform
+and clustered grids), it was 1.02–1.20 times the true error of m_T*, ṁ*,
+u*_slip and T*(1) at n = 161: the same sign, and on the high side.  Near a fold the
+coarse grid may have no solution close by: the estimate is then unavailable,
+and says why.
 """
 
 from __future__ import annotations
@@ -22,11 +26,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics import discretisation as ds
-from ..numerics.steady import DiscreteProblem, NewtonOptions
+from ..numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from ..solution import Solution, solution_from_state
 
-#: The quantities whose error is estimated, as Solution attributes.
-QUANTITIES = ("holdup", "flow_rate", "slip_velocity")
+#: The quantities whose error is estimated: summary.json name → value of a Solution.
+QUANTITIES = {
+    "m_T_star": lambda s: s.holdup,
+    "mdot_star": lambda s: s.flow_rate,
+    "u_slip_star": lambda s: s.slip_velocity,
+    "T_star_top": lambda s: float(s.T_star[-1]),
+}
 
 #: Order of the discretisation (box scheme, MODEL.md §8).
 ORDER = 2
@@ -34,57 +43,77 @@ ORDER = 2
 
 @dataclass(frozen=True)
 class GridErrorEstimate:
-    """Estimated relative discretisation errors (q_N − q_∞)/q_N of one solution.
+    """Estimated relative discretisation errors (q_n − q_∞)/q_n of one solution.
 
-    ``holdup`` (m_T*), ``flow_rate`` (ṁ*) and ``slip_velocity`` (u*_slip) are
-    relative errors [dimensionless]: +0.02 means the N-point value is ~2 %
-    too high.  NaN where the value itself is zero.
+    ``errors`` maps each of :data:`QUANTITIES` to a relative error
+    [dimensionless]: +0.02 means the n-point value is ~2 % too high; NaN
+    where the value itself is zero.  ``grid_points`` is the n of the solve
+    (``-n``; under the asymptotic surface the grid has the cluster on top).
+    When no estimate could be made, ``errors`` is empty and ``reason`` says why.
     """
 
     grid_points: int
     coarse_grid_points: int
-    holdup: float
-    flow_rate: float
-    slip_velocity: float
+    errors: dict
+    reason: str = ""
+
+    @property
+    def available(self) -> bool:
+        return bool(self.errors)
+
+    def worst(self):
+        """(name, relative error) of the largest finite error, or None."""
+        finite = [(k, v) for k, v in self.errors.items() if np.isfinite(v)]
+        return max(finite, key=lambda kv: abs(kv[1])) if finite else None
 
     def as_dict(self) -> dict:
-        return {"grid_points": self.grid_points, "coarse_grid_points": self.coarse_grid_points,
-                **{q: getattr(self, q) for q in QUANTITIES},
-                "meaning": "estimated relative error (q_N - q_converged)/q_N, Richardson with the grid of "
-                           "every other node (second order)"}
+        out = {"grid_points": self.grid_points, "coarse_grid_points": self.coarse_grid_points,
+               **{q: self.errors.get(q) for q in QUANTITIES}}
+        if self.reason:
+            out["reason"] = self.reason
+        out["meaning"] = ("estimated relative error (q_n - q_converged)/q_n, Richardson from the same flow "
+                          "on a grid of the same family with about half the points (second order)")
+        return out
 
 
-def grid_error(sol: Solution, options: NewtonOptions | None = None) -> GridErrorEstimate | None:
+def unavailable(grid_points: int, reason: str, coarse_grid_points: int = 0) -> GridErrorEstimate:
+    return GridErrorEstimate(int(grid_points), int(coarse_grid_points), {}, reason)
+
+
+def grid_error(sol: Solution, coarse: ds.Grid, ratio: float, grid_points: int,
+               options: NewtonOptions | None = None, coarse_grid_points: int | None = None) -> GridErrorEstimate:
     """Estimate the discretisation error of a converged Newton solution.
 
     Parameters
     ----------
     sol : Solution
-        A converged solution with its state (from :func:`chutecli.solve`).
+        A converged solution with its state.
+    coarse : Grid
+        The same grid family as the solution's with about half the points
+        (for a uniform grid of odd n: every other node).
+    ratio : float
+        r, the factor by which every cell of ``coarse`` is larger: (n − 1)/(n_c − 1).
+    grid_points, coarse_grid_points : int
+        n, the point count the solve was asked for (reported, and the basis of
+        the hint to refine), and n_c the same for ``coarse`` (default: its
+        point count; a clustered grid has the cluster on top of n_c).
     options : NewtonOptions, optional
         The solve's options (tolerance, iteration limit, lock smoothing: the
         coarse solve must solve the same equations).  Default: NewtonOptions().
-
-    Returns
-    -------
-    GridErrorEstimate, or None when there is nothing to compare: an even
-    number of grid points (the coarse grid must be a subset of the nodes),
-    fewer than 5 points, or a coarse solve that did not converge.
     """
-    n = sol.grid_points
-    if sol.state is None or n < 5 or n % 2 == 0:
-        return None
-    options = options or NewtonOptions()
-    coarse = ds.Grid(sol.Y[::2])
-    x0 = np.asarray(sol.state, float).reshape(n, ds.NFIELDS)[::2].ravel()
-    result = DiscreteProblem(sol.parameters, coarse, options).solve(x0)
+    n_c = coarse.n_points if coarse_grid_points is None else int(coarse_grid_points)
+    if sol.state is None:
+        return unavailable(grid_points, "the solution carries no state", n_c)
+    x0 = interpolate_state(sol.state, ds.Grid(sol.Y), coarse, sol.parameters)
+    result = DiscreteProblem(sol.parameters, coarse, options or NewtonOptions()).solve(x0)
     if not result.converged:
-        return None
+        return unavailable(grid_points, f"the solve on the coarse grid ({coarse.n_points} points) did not converge "
+                           f"({result.message}): near a fold, or the grid is too coarse for this flow", n_c)
     c = solution_from_state(result.x, coarse, sol.parameters, case_name=sol.case_name, start="coarse grid",
                             converged=True, residual_norm=result.residual_norm, iterations=result.iterations)
-    factor = 2.0**ORDER - 1.0
-    rel = {}
-    for q in QUANTITIES:
-        fine, rough = getattr(sol, q), getattr(c, q)
-        rel[q] = (rough - fine) / factor / fine if fine != 0 else float("nan")
-    return GridErrorEstimate(n, coarse.n_points, **{q: float(v) for q, v in rel.items()})
+    factor = ratio**ORDER - 1.0
+    errors = {}
+    for name, value in QUANTITIES.items():
+        fine, rough = value(sol), value(c)
+        errors[name] = float((rough - fine) / factor / fine) if fine != 0 else float("nan")
+    return GridErrorEstimate(int(grid_points), n_c, errors)
