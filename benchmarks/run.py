@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import gc
+import importlib.util
 import json
 import math
 import os
@@ -273,6 +274,17 @@ def section0(opts):
                                                "per_iteration": float(np.median(ts)) / max(r.iterations, 1), **info}
         rows.append([f"Newton from the scan guess, N = {n}", ms(np.median(ts)), len(ts),
                      f"{r.iterations} iterations, {ms(np.median(ts) / max(r.iterations, 1))}/iteration"])
+    # the grid-error estimate chute solve adds (Richardson against (n + 1)/2 points)
+    from chutecli.case import apply_overrides
+
+    for label, c in (("", case), (", asymptotic surface", apply_overrides(case, ["model.free_surface=asymptotic"]))):
+        sol = chutecli.solve(c)
+        ts, est = time_repeats(lambda: api.discretisation_error(c, sol), opts.newton_repeats)
+        key = "grid_error_estimate" + ("_asymptotic" if label else "")
+        res[key] = {**stats(ts), "grid_points": sol.grid_points,
+                    "mdot_star_error": est.errors.get("mdot_star"), "reason": est.reason}
+        rows.append([f"grid-error estimate of chute solve, N = {case.numerics.grid_points}{label}", ms(np.median(ts)),
+                     len(ts), f"{sol.grid_points} points; ṁ* error est. {est.errors.get('mdot_star', float('nan')):+.2e}"])
     # pieces of one Newton iteration at N = 81
     grid = grid81
     u, lnT, G, z, _ = loose_guess(prm, grid)
@@ -1282,6 +1294,10 @@ def main(argv=None):
     out_path = opts.out or (HERE / (f"results-quick{suffix}.json" if q else f"results{suffix}.json"))
     os.environ["CHUTECLI_KERNELS"] = opts.kernels
     compiled.set_enabled(opts.kernels == "numba")
+    if "6" in sections and importlib.util.find_spec("pyinstrument") is None:
+        log("section 6 profiles with pyinstrument, which is not installed: python -m pip install '.[bench]' "
+            "(or leave section 6 out with --sections)")
+        return 2
     if opts.kernels == "numba" and not compiled.enabled():
         log("numba is not installed: cannot benchmark the compiled kernels (use --kernels numpy)")
         return 2
