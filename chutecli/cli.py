@@ -55,6 +55,15 @@ OutOpt = Annotated[Optional[Path], typer.Option("--out", help="Output folder. De
                                                 show_default=False)]
 
 
+def _first_run_hint() -> str:
+    """A note for status lines: numba compiles the kernels on a machine's first
+    run (then loads them from its disk cache), up to a minute with nothing to
+    show, which should not look like a hang."""
+    from .numerics import compiled
+
+    return "\n  (a first run on a machine compiles the kernels: up to a minute)" if compiled.wanted() else ""
+
+
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
     err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
@@ -144,7 +153,8 @@ def solve(
             raise typer.BadParameter(f"must be a positive number; got {mdot!r}", param_hint="--mdot")
         _solve_many(case, target, grid_points, plot and case.output.plot, mdot)
         return
-    with err.status(f"solving {case.name} at θ = {case.flow.theta_deg:g}°, H/d = {case.flow.H_over_d:g} …"):
+    with err.status(f"solving {case.name} at θ = {case.flow.theta_deg:g}°, H/d = {case.flow.H_over_d:g} …"
+                    f"{_first_run_hint()}"):
         try:
             sol = solve_case(case, start=start, grid_points=grid_points)
         except SolverError as exc:
@@ -171,7 +181,8 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
     from .sweep import states_at_depth, states_at_feed
 
     what = f"ṁ* = {mdot:g}" if mdot is not None else f"H/d = {case.flow.H_over_d:g}"
-    with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …") as st:
+    with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …"
+                    f"{_first_run_hint()}") as st:
         note = lambda msg: st.update(msg)  # noqa: E731
         if mdot is not None:
             states = states_at_feed(case, case.flow.theta_deg, mdot, grid_points=grid_points, progress=note)
@@ -416,12 +427,9 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
     if not todo:
         return finished
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    # numba compiles the kernels on a machine's first run (then loads them from
-    # its disk cache): up to a minute with nothing finished, which should not
-    # look like a hang.
-    first_run = "the first run on a machine compiles the kernels: up to a minute"
     with Progress(*columns, console=err, transient=False) as bar:
-        task = bar.add_task(f"sweep {case.name}: starting ({first_run})", total=len(todo))
+        task = bar.add_task(f"sweep {case.name}: starting" + (" (first run: compiling, ≤ 1 min)" if _first_run_hint() else ""),
+                            total=len(todo))
         if jobs == 1:
             for th, fp in todo:
                 def note(msg, th=th):
@@ -516,7 +524,7 @@ def profiles(
         raise typer.BadParameter(f"must be one of {', '.join(START_STRATEGIES)}; got {start!r}", param_hint="--start")
     target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-profiles")
     sols = []
-    with err.status(f"solving {case.name} at {len(depths)} depths …"):
+    with err.status(f"solving {case.name} at {len(depths)} depths …{_first_run_hint()}"):
         for a in depths:
             try:
                 sols.append(solve_case(case, H_over_d=a, start=start, grid_points=grid_points))
