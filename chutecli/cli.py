@@ -427,9 +427,9 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
     if not todo:
         return finished
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    first_run = " (first run: compiling, ≤ 1 min)" if _first_run_hint() else ""
     with Progress(*columns, console=err, transient=False) as bar:
-        task = bar.add_task(f"sweep {case.name}: starting" + (" (first run: compiling, ≤ 1 min)" if _first_run_hint() else ""),
-                            total=len(todo))
+        task = bar.add_task(f"sweep {case.name}: starting{first_run}", total=len(todo))
         if jobs == 1:
             for th, fp in todo:
                 def note(msg, th=th):
@@ -447,7 +447,7 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
             with process_pool(k) as pool:
                 futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp)
                            for th, fp in todo}
-                bar.update(task, description=f"sweep {case.name}: starting {k} processes ({first_run})")
+                bar.update(task, description=f"sweep {case.name}: starting {k} processes{first_run}")
                 for fut in as_completed(futures):
                     bar.update(task, description=f"sweep {case.name} ({k} processes)")
                     th, fp = futures[fut]
