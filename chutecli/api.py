@@ -344,13 +344,16 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     return replace(chosen, start=start, n_solutions_found=len(solutions))
 
 
-def discretisation_error(case, sol: Solution, grid_points=None):
+def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     """Estimated grid error of a solution of ``case`` (:mod:`chutecli.analysis.accuracy`).
 
     The coarse grid is of the solve's own family with (n + 1)/2 points
     (uniform, or :func:`clustered_grid` under the asymptotic surface), and the
     coarse solve uses the case's Newton options (tolerance, lock smoothing).
     ``grid_points``: the n the solve was given (default: the case's).
+    ``traced``: ``sol`` is a state found on a traced curve
+    (:func:`chutecli.sweep.states_at_depth`, ``states_at_feed``), whose grid is
+    the trace's (:func:`chutecli.sweep.trace_grid`), not the solve's.
     Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`; where
     none can be made (a Picard solution, whose scheme the coarse Newton solve
     does not discretise; too few points; no coarse solution) it says why.
@@ -364,8 +367,13 @@ def discretisation_error(case, sol: Solution, grid_points=None):
     if n_c < 3:
         return unavailable(n, f"too few grid points ({n}) for a coarser grid")
     prm = sol.parameters
-    if prm.free_surface == "asymptotic":
+    ratio = (n - 1) / (n_c - 1)
+    if traced:
+        from .sweep import trace_grid  # sweep imports this module
+
+        coarse = trace_grid(case, n_c, ratio)
+    elif prm.free_surface == "asymptotic":
         coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)
     else:
         coarse = ds.Grid.uniform(n_c)
-    return grid_error(sol, coarse, (n - 1) / (n_c - 1), n, _problem(case, prm, n).options, n_c)
+    return grid_error(sol, coarse, ratio, n, _problem(case, prm, n).options, n_c)

@@ -137,7 +137,9 @@ def solve(
     Writes profile.csv, summary.json and profile.png to the output folder and
     prints the headline numbers.  Several solutions can exist at one H/d; the
     one reached is reported with how it was started.  --all finds every
-    solution at this H/d, --mdot every state with a given feed rate.
+    solution at this H/d, --mdot every state with a given feed rate.  Each
+    solution comes with an estimate of its grid error (Richardson against
+    half the points), with a warning above 1 %.
     """
     from .output.files import staged_directory, to_json, write_atomic
     from .output.tables import profile_frame, summary_dict
@@ -193,6 +195,7 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
         _fail(f"no steady solution with {what} at θ = {case.flow.theta_deg:g}° was found on the traced curves "
               f"(H/d range {case.sweep.H_over_d_min:g}–{case.sweep.H_over_d_max:g})", EXIT_NOT_CONVERGED)
     frame = states_frame(states)
+    accuracy = [discretisation_error(case, s.solution, grid_points, traced=True) for s in states]
     with staged_directory(target) as stage:
         frame.to_csv(stage / "solutions.csv", index=False, float_format="%.10g")
         for k, state in enumerate(states, start=1):
@@ -206,8 +209,8 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
         write_atomic(stage / "summary.json", to_json({
             "case": case.name, "theta_deg": case.flow.theta_deg,
             "selected_by": {"mdot_star": mdot} if mdot is not None else {"H_over_d": case.flow.H_over_d},
-            "solutions": [{**summary_dict(s.solution, case), "branch": s.branch, "curve": s.curve,
-                           "stable": s.stable} for s in states],
+            "solutions": [{**summary_dict(s.solution, case, a), "branch": s.branch, "curve": s.curve,
+                           "stable": s.stable} for s, a in zip(states, accuracy)],
         }))
     table = Table(title=f"{case.name}: every state with {what} at θ = {case.flow.theta_deg:g}°", title_justify="left")
     for col in ("#", "branch", "H/d", "m_T*", "ṁ*", "u*_slip", "mean ν", "locked", "regime", "stable"):
@@ -217,11 +220,16 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
                       f"{row.u_slip_star:.4g}", f"{row.nu_mean:.4f}", f"{row.locked_fraction:.3f}", row.regime,
                       "yes" if row.stable else "no (dṁ*/dm_T* < 0)")
     out.print(table)
+    # below the table, not in it: an eleventh column squeezes the numbers of an 80-column terminal
+    _print_grid_errors(case, [f"#{k}" for k in range(1, len(states) + 1)], accuracy)
+    for k, a in enumerate(accuracy, start=1):
+        _warn_grid_error(case, a, f"state #{k}")
     out.print(f"wrote {target}/ (solutions.csv, summary.json, profile-1..{len(states)}.csv"
               f"{', .png' if plot else ''})", highlight=False)
 
 
-#: Estimated relative grid error (of ṁ*, m_T*, u*_slip or T*(1)) above which `chute solve` says to refine.
+#: Estimated relative grid error (of ṁ*, m_T*, u*_slip or T*(1)) above which `chute solve` and
+#: `chute profiles` say to refine.
 GRID_ERROR_WARN = 0.01
 
 
@@ -235,6 +243,37 @@ def _percent(x) -> str:
 
 #: How the table and the warnings name the quantities of a grid-error estimate.
 ERROR_LABELS = {"mdot_star": "ṁ*", "m_T_star": "m_T*", "u_slip_star": "u*_slip", "T_star_top": "T*(1)"}
+
+
+def _worst_grid_error(accuracy) -> str:
+    """The largest estimated grid error, e.g. "T*(1) +0.33 %", or "n/a"."""
+    worst = accuracy.worst()
+    return "n/a" if worst is None else f"{ERROR_LABELS[worst[0]]} {_percent(worst[1])}"
+
+
+def _print_grid_errors(case, names, accuracy) -> None:
+    """One line under a table of several solutions: the largest estimated grid error of each.
+
+    Under the table, not in it: one more column squeezes the numbers of an
+    80-column terminal."""
+    if case.numerics.method == "picard":  # no estimates to report
+        return
+    coarse = max(a.coarse_grid_points for a in accuracy)
+    out.print(f"grid error (est., the largest of m_T*, ṁ*, u*_slip and T*(1); Richardson against {coarse} points) "
+              + "; ".join(f"{name}: {_worst_grid_error(a)}" for name, a in zip(names, accuracy)), highlight=False)
+
+
+def _warn_grid_error(case, accuracy, which: str = "") -> None:
+    """Warn when a grid-error estimate is above GRID_ERROR_WARN, or could not be made."""
+    warning = f"[yellow]warning[/] ({which}):" if which else "[yellow]warning:[/]"
+    worst = accuracy.worst()
+    if worst is not None and abs(worst[1]) > GRID_ERROR_WARN:
+        err.print(f"{warning} the estimated discretisation error of {ERROR_LABELS[worst[0]]} is "
+                  f"{_percent(worst[1])} with -n {accuracy.grid_points}; refine the grid "
+                  f"(-n {2 * accuracy.grid_points - 1} should give about a quarter of it).", highlight=False)
+    elif not accuracy.available and case.numerics.method != "picard":
+        err.print(f"{warning} could not estimate the discretisation error: {accuracy.reason}; "
+                  f"compare with -n {2 * accuracy.grid_points - 1}.", highlight=False)
 
 
 def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
@@ -263,14 +302,7 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
         table.add_row(*row)
     out.print(table)
     if accuracy is not None:
-        worst = accuracy.worst()
-        if worst is not None and abs(worst[1]) > GRID_ERROR_WARN:
-            err.print(f"[yellow]warning:[/] the estimated discretisation error of {ERROR_LABELS[worst[0]]} is "
-                      f"{_percent(worst[1])} with -n {accuracy.grid_points}; refine the grid "
-                      f"(-n {2 * accuracy.grid_points - 1} should give about a quarter of it).", highlight=False)
-        elif not accuracy.available and case.numerics.method != "picard":
-            err.print(f"[yellow]warning:[/] could not estimate the discretisation error: {accuracy.reason}; "
-                      f"compare with -n {2 * accuracy.grid_points - 1}.", highlight=False)
+        _warn_grid_error(case, accuracy)
     others = sol.n_solutions_found - 1
     if sol.start in ("loose", "dense"):
         lowest = "lowest" if sol.start == "loose" else "highest"
@@ -507,7 +539,7 @@ def profiles(
     """Profiles at several depths on one plot (like the paper's figure 19).
 
     Writes profiles.png, profiles.csv (all depths, a column H_over_d) and
-    summary.json.
+    summary.json, with each depth's estimated grid error (as chute solve).
     """
     from .output.figures import plot_profiles
     from .output.files import staged_directory, to_json, write_atomic
@@ -530,6 +562,7 @@ def profiles(
                 sols.append(solve_case(case, H_over_d=a, start=start, grid_points=grid_points))
             except SolverError as exc:
                 _fail(str(exc), EXIT_NOT_CONVERGED)
+    accuracy = [discretisation_error(case, sol, grid_points) for sol in sols]
     with staged_directory(target) as stage:
         frames = []
         for sol in sols:
@@ -539,7 +572,8 @@ def profiles(
         import pandas as pd
 
         pd.concat(frames, ignore_index=True).to_csv(stage / "profiles.csv", index=False, float_format="%.10g")
-        write_atomic(stage / "summary.json", to_json({"solutions": [summary_dict(s, case) for s in sols]}))
+        write_atomic(stage / "summary.json",
+                     to_json({"solutions": [summary_dict(s, case, a) for s, a in zip(sols, accuracy)]}))
         if case.output.plot:
             plot_profiles(sols, stage / "profiles.png",
                           title=f"{case.name}: θ = {case.flow.theta_deg:g}°, free surface: {case.model.free_surface}")
@@ -550,6 +584,9 @@ def profiles(
         table.add_row(f"{sol.H_over_d:g}", f"{sol.holdup:.4g}", f"{sol.flow_rate:.4g}", f"{sol.nu.max():.3f}",
                       f"{sol.dense_thickness_d:.2f}", f"{sol.surface_sharpness_d:.2f}", sol.regime)
     out.print(table)
+    _print_grid_errors(case, [f"H/d {sol.H_over_d:g}" for sol in sols], accuracy)
+    for sol, a in zip(sols, accuracy):
+        _warn_grid_error(case, a, f"H/d = {sol.H_over_d:g}")
     out.print(f"wrote {target}/ (profiles.csv, summary.json{', profiles.png' if case.output.plot else ''})",
               highlight=False)
 

@@ -182,10 +182,20 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
 TRACE_TOP_CELL = 1e-12
 
 
-def trace_grid(case, n):
-    """The grid a trace uses: uniform, or clustered at the matching height."""
+#: Growth ratio of the cells of the top cluster of a trace grid.
+TRACE_CLUSTER_RATIO = 1.15
+
+
+def trace_grid(case, n, cell_scale=1.0):
+    """The grid a trace uses: uniform, or clustered at the matching height.
+
+    ``cell_scale`` r > 1 gives the member of the same family whose every cell
+    is r times larger (the top cell r times, the growth ratio raised to r), as
+    :func:`chutecli.api.clustered_grid` does with n: the coarse grid of the
+    grid-error estimate of a traced state, with (n − 1)/r + 1 uniform points.
+    """
     if case.model.free_surface == "asymptotic":
-        return ds.Grid.top_clustered(n, TRACE_TOP_CELL)
+        return ds.Grid.top_clustered(n, TRACE_TOP_CELL * cell_scale, TRACE_CLUSTER_RATIO**cell_scale)
     return ds.Grid.uniform(n)
 
 

@@ -18,6 +18,7 @@ from chutecli.analysis.accuracy import QUANTITIES, grid_error
 from chutecli.api import discretisation_error
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
+from chutecli.sweep import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
 from conftest import CASES
 
 REFERENCE_N = 1281
@@ -121,3 +122,58 @@ def test_as_dict_names_every_quantity(smooth_case):
     assert d["grid_points"] == 41 and d["coarse_grid_points"] == 21
     assert all(np.isfinite(d[q]) for q in QUANTITIES)
     assert "reason" not in d
+
+
+# ---------------------------------------------------------------------------
+# states found on a traced curve (chute solve --all / --mdot): the trace's grid family
+# ---------------------------------------------------------------------------
+
+
+def _traced_ratios(case, theta, hd):
+    """Estimate/true for every state at this H/d; the truth is the same trace at n = 1281."""
+    states = states_at_depth(case, theta, hd)
+    ref = states_at_depth(case, theta, hd, grid_points=REFERENCE_N)
+    assert len(states) == len(ref) > 0
+    out = []
+    for s in states:
+        est = discretisation_error(case, s.solution, traced=True)
+        assert est.available, est.reason
+        r = min(ref, key=lambda r: abs(r.solution.flow_rate - s.solution.flow_rate))
+        true = _true_errors(s.solution, r.solution)
+        out.append({q: est.errors[q] / true[q] for q in QUANTITIES if abs(true[q]) > 1e-6})
+    return out
+
+
+def test_traced_states_estimate_matches_the_true_error(smooth_case):
+    """Smooth 16°, H/d = 10.3, between the two folds: three states on one curve (uniform trace
+    grid, n = 161 against 81). Measured 0.93-1.02."""
+    ratios = _traced_ratios(smooth_case, 16.0, 10.3)
+    assert len(ratios) == 3
+    for r in ratios:
+        assert len(r) >= 3
+        assert all(0.9 <= v <= 1.25 for v in r.values()), r
+
+
+@pytest.mark.slow
+def test_traced_states_under_the_asymptotic_surface():
+    """The trace grid's top cluster (first cell 1e-12, growth 1.15) has its coarse partner with
+    both scaled as clustered_grid scales them (measured 1.006-1.026; ~70 s, a trace at n = 1281)."""
+    case = _case("smooth", 16.0, 20.0, ["model.free_surface=asymptotic"])
+    (r,) = _traced_ratios(case, 16.0, 20.0)
+    assert len(r) == 4 and all(0.9 <= v <= 1.25 for v in r.values()), r
+
+
+def test_the_coarse_trace_grid_is_of_the_same_family(smooth_case):
+    """Every cell twice as large: the top cell and ln(growth ratio) exactly, the uniform part to
+    the rounding of its cell count (0.3 % here), as in clustered_grid."""
+    case = apply_overrides(smooth_case, ["model.free_surface=asymptotic"])
+    fine, coarse = trace_grid(case, 161), trace_grid(case, 81, 2.0)
+    hf, hc = np.diff(fine.Y), np.diff(coarse.Y)
+    assert hc[0] == pytest.approx(2 * hf[0], rel=0.01)  # uniform part
+    # cells of 1e-12 at Y ≈ 1 carry a round-off of ~1e-16/1e-12 in Y: compare them loosely,
+    # and read the growth ratio off cells of ~1e-5
+    assert hc[-1] == pytest.approx(2 * hf[-1], rel=1e-3) and hf[-1] == pytest.approx(TRACE_TOP_CELL, rel=1e-3)
+    i, j = np.argmin(abs(np.log(hf / 1e-5))), np.argmin(abs(np.log(hc / 1e-5)))
+    assert hf[i - 1] / hf[i] == pytest.approx(TRACE_CLUSTER_RATIO, rel=1e-8)
+    assert hc[j - 1] / hc[j] == pytest.approx(TRACE_CLUSTER_RATIO**2, rel=1e-8)
+    assert np.array_equal(trace_grid(smooth_case, 81, 2.0).Y, ds.Grid.uniform(81).Y)

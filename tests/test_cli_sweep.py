@@ -566,7 +566,14 @@ def test_solve_all_rough_19(tmp_path):
         assert s["m_T_star"] == pytest.approx(row.m_T_star, rel=1e-8)
         assert s["branch"] == row.branch and s["stable"] == bool(row.stable)
         assert s["converged"] is True
+        # each state's grid error, on the trace's grid family (tested against n = 1281 in test_accuracy.py)
+        est = s["discretisation_error_estimate"]
+        assert (est["grid_points"], est["coarse_grid_points"]) == (41, 21) and "reason" not in est
+        assert all(math.isfinite(est[q]) for q in ("m_T_star", "mdot_star", "u_slip_star", "T_star_top"))
     stdout = plain(result.stdout)
+    line = " ".join(stdout.split())
+    assert "grid error (est., the largest of m_T*, ṁ*, u*_slip and T*(1); Richardson against 21 points)" in line
+    assert all(f"#{k}: " in line for k in (1, 2, 3))
     assert "every state with H/d = 10 at θ = 19°" in stdout
     rows = [r for r in table_rows(stdout) if r[0].isdigit()]
     assert [int(r[0]) for r in rows] == [1, 2, 3]
