@@ -212,13 +212,21 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
             "solutions": [{**summary_dict(s.solution, case, a), "branch": s.branch, "curve": s.curve,
                            "stable": s.stable} for s, a in zip(states, accuracy)],
         }))
-    table = Table(title=f"{case.name}: every state with {what} at θ = {case.flow.theta_deg:g}°", title_justify="left")
-    for col in ("#", "branch", "H/d", "m_T*", "ṁ*", "u*_slip", "mean ν", "locked", "regime", "stable"):
+    # The quantity that selects the states is the same in every row: it is in the title, not a
+    # column, so that the table fits 80 columns without rich cutting its numbers.
+    fixed = "ṁ*" if mdot is not None else "H/d"
+    table = Table(title=f"{case.name}: every state with {what} at θ = {case.flow.theta_deg:g}°", title_justify="left",
+                  caption="br.: branch number (branch in solutions.csv); stable: dṁ*/dm_T* > 0",
+                  caption_justify="left")
+    cols = [c for c in ("#", "br.", "H/d", "m_T*", "ṁ*", "u*_slip", "mean ν", "locked", "regime", "stable")
+            if c != fixed]
+    for col in cols:
         table.add_column(col, justify="left" if col in ("regime",) else "right")
     for k, row in enumerate(frame.itertuples(), start=1):
-        table.add_row(str(k), str(row.branch), f"{row.H_over_d:.5g}", f"{row.m_T_star:.5g}", f"{row.mdot_star:.5g}",
-                      f"{row.u_slip_star:.4g}", f"{row.nu_mean:.4f}", f"{row.locked_fraction:.3f}", row.regime,
-                      "yes" if row.stable else "no (dṁ*/dm_T* < 0)")
+        cells = {"#": str(k), "br.": str(row.branch), "H/d": f"{row.H_over_d:.5g}", "m_T*": f"{row.m_T_star:.5g}",
+                 "ṁ*": f"{row.mdot_star:.5g}", "u*_slip": f"{row.u_slip_star:.4g}", "mean ν": f"{row.nu_mean:.4f}",
+                 "locked": f"{row.locked_fraction:.3f}", "regime": row.regime, "stable": "yes" if row.stable else "no"}
+        table.add_row(*(cells[c] for c in cols))
     out.print(table)
     # below the table, not in it: an eleventh column squeezes the numbers of an 80-column terminal
     _print_grid_errors(case, [f"#{k}" for k in range(1, len(states) + 1)], accuracy)

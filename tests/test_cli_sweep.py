@@ -577,7 +577,10 @@ def test_solve_all_rough_19(tmp_path):
     assert "every state with H/d = 10 at θ = 19°" in stdout
     rows = [r for r in table_rows(stdout) if r[0].isdigit()]
     assert [int(r[0]) for r in rows] == [1, 2, 3]
-    assert [float(r[3]) for r in rows] == [float(f"{v:.5g}") for v in df["m_T_star"]]
+    assert "…" not in stdout  # nothing cut at CliRunner's 80 columns
+    # H/d is in the title, not a column: # br. m_T* ṁ* …
+    assert [float(r[2]) for r in rows] == [float(f"{v:.5g}") for v in df["m_T_star"]]
+    assert [r[-1] for r in rows] == ["yes" if v else "no" for v in df["stable"]]
 
 
 def test_solve_mdot_smooth_16(tmp_path):
@@ -599,6 +602,10 @@ def test_solve_mdot_smooth_16(tmp_path):
     for s in summary["solutions"]:
         assert s["mdot_star"] == pytest.approx(17.0, rel=1e-6)
     assert "every state with ṁ* = 17 at θ = 16°" in plain(result.stdout)
+    rows = [r for r in table_rows(plain(result.stdout)) if r[0].isdigit()]
+    # ṁ* is in the title, not a column: # br. H/d m_T* …
+    assert [float(r[2]) for r in rows] == [float(f"{v:.5g}") for v in df["H_over_d"]]
+    assert [float(r[3]) for r in rows] == [float(f"{v:.5g}") for v in df["m_T_star"]]
 
 
 @pytest.mark.parametrize("value", ["-3", "0", "nan"])
