@@ -1288,7 +1288,7 @@ def main(argv=None):
     opts.picard_maxiter = 5000
     opts.picard_tight_maxiter = 5000 if q else 10000
     opts.profile_warm_repeats = 100 if q else 300
-    sections = set(opts.sections.split(",")) if opts.sections else (
+    sections = {x.strip() for x in opts.sections.split(",")} if opts.sections else (
         {"0", "1", "2", "4", "6"} if q else {"0", "1", "2", "3", "4", "5", "6"})
     suffix = "" if opts.kernels == "numba" else "-numpy"
     out_path = opts.out or (HERE / (f"results-quick{suffix}.json" if q else f"results{suffix}.json"))

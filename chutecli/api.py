@@ -344,6 +344,10 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     return replace(chosen, start=start, n_solutions_found=len(solutions))
 
 
+#: Why a `method = "picard"` solution has no grid-error estimate.
+NOT_FOR_PICARD = "not estimated for method picard"
+
+
 def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     """Estimated grid error of a solution of ``case`` (:mod:`chutecli.analysis.accuracy`).
 
@@ -361,8 +365,8 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     from .analysis.accuracy import grid_error, unavailable
 
     n = int(grid_points or case.numerics.grid_points)
-    if case.numerics.method == "picard":
-        return unavailable(n, "not estimated for method picard")
+    if case.numerics.method == "picard" and not traced:  # traced states are Newton's, whatever the method
+        return unavailable(n, NOT_FOR_PICARD)
     n_c = (n + 1) // 2
     if n_c < 3:
         return unavailable(n, f"too few grid points ({n}) for a coarser grid")

@@ -16,7 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
-from .api import SolverError, discretisation_error, solve as solve_case
+from .api import NOT_FOR_PICARD, SolverError, discretisation_error, solve as solve_case
 from .case import START_STRATEGIES, CaseError, apply_overrides, default_case, load_case
 
 app = typer.Typer(
@@ -55,13 +55,19 @@ OutOpt = Annotated[Optional[Path], typer.Option("--out", help="Output folder. De
                                                 show_default=False)]
 
 
-def _first_run_hint() -> str:
+def _first_run_hint(progress: bool = False) -> str:
     """A note for status lines: numba compiles the kernels on a machine's first
     run (then loads them from its disk cache), up to a minute with nothing to
-    show, which should not look like a hang."""
+    show, which should not look like a hang.  Every update of the status
+    carries it (the first update comes before the compiling starts); a
+    progress bar's one-line description (``progress``) has it until the first
+    item is done."""
     from .numerics import compiled
 
-    return "\n  (a first run on a machine compiles the kernels: up to a minute)" if compiled.wanted() else ""
+    if not compiled.wanted():
+        return ""
+    return " (first run: compiling, ≤ 1 min)" if progress else \
+        "\n  (a first run on a machine compiles the kernels: up to a minute)"
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
@@ -124,7 +130,8 @@ def solve(
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="Write profile.png.")] = True,
     method: Annotated[Optional[str], typer.Option(
         "--method", help="'newton' (banded Newton, the default) or 'picard' (the paper's under-relaxed "
-                         "iteration, the baseline); overrides numerics.method.", show_default=False)] = None,
+                         "iteration, the baseline); overrides numerics.method.  --all and --mdot trace with "
+                         "Newton continuation either way.", show_default=False)] = None,
     all_: Annotated[bool, typer.Option(
         "--all", help="Every solution at this H/d (traced curves at this θ plus the surface-temperature scan): "
                       "solutions.csv and a profile per solution.")] = False,
@@ -185,7 +192,7 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
     what = f"ṁ* = {mdot:g}" if mdot is not None else f"H/d = {case.flow.H_over_d:g}"
     with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …"
                     f"{_first_run_hint()}") as st:
-        note = lambda msg: st.update(msg)  # noqa: E731
+        note = lambda msg: st.update(msg + _first_run_hint())  # noqa: E731
         if mdot is not None:
             states = states_at_feed(case, case.flow.theta_deg, mdot, grid_points=grid_points, progress=note)
         else:
@@ -228,10 +235,9 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
                  "locked": f"{row.locked_fraction:.3f}", "regime": row.regime, "stable": "yes" if row.stable else "no"}
         table.add_row(*(cells[c] for c in cols))
     out.print(table)
-    # below the table, not in it: an eleventh column squeezes the numbers of an 80-column terminal
     _print_grid_errors(case, [f"#{k}" for k in range(1, len(states) + 1)], accuracy)
     for k, a in enumerate(accuracy, start=1):
-        _warn_grid_error(case, a, f"state #{k}")
+        _warn_grid_error(a, f"state #{k}")
     out.print(f"wrote {target}/ (solutions.csv, summary.json, profile-1..{len(states)}.csv"
               f"{', .png' if plot else ''})", highlight=False)
 
@@ -264,14 +270,15 @@ def _print_grid_errors(case, names, accuracy) -> None:
 
     Under the table, not in it: one more column squeezes the numbers of an
     80-column terminal."""
-    if case.numerics.method == "picard":  # no estimates to report
+    if all(a.reason == NOT_FOR_PICARD for a in accuracy):  # nothing to report, and that is documented
         return
-    coarse = max(a.coarse_grid_points for a in accuracy)
-    out.print(f"grid error (est., the largest of m_T*, ṁ*, u*_slip and T*(1); Richardson against {coarse} points) "
+    against = {a.coarse_grid_points for a in accuracy if a.available}
+    richardson = f"Richardson against {against.pop()} points" if len(against) == 1 else "Richardson"
+    out.print(f"grid error (est., the largest of m_T*, ṁ*, u*_slip and T*(1); {richardson}) "
               + "; ".join(f"{name}: {_worst_grid_error(a)}" for name, a in zip(names, accuracy)), highlight=False)
 
 
-def _warn_grid_error(case, accuracy, which: str = "") -> None:
+def _warn_grid_error(accuracy, which: str = "") -> None:
     """Warn when a grid-error estimate is above GRID_ERROR_WARN, or could not be made."""
     warning = f"[yellow]warning[/] ({which}):" if which else "[yellow]warning:[/]"
     worst = accuracy.worst()
@@ -279,7 +286,7 @@ def _warn_grid_error(case, accuracy, which: str = "") -> None:
         err.print(f"{warning} the estimated discretisation error of {ERROR_LABELS[worst[0]]} is "
                   f"{_percent(worst[1])} with -n {accuracy.grid_points}; refine the grid "
                   f"(-n {2 * accuracy.grid_points - 1} should give about a quarter of it).", highlight=False)
-    elif not accuracy.available and case.numerics.method != "picard":
+    elif not accuracy.available and accuracy.reason != NOT_FOR_PICARD:
         err.print(f"{warning} could not estimate the discretisation error: {accuracy.reason}; "
                   f"compare with -n {2 * accuracy.grid_points - 1}.", highlight=False)
 
@@ -310,7 +317,7 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
         table.add_row(*row)
     out.print(table)
     if accuracy is not None:
-        _warn_grid_error(case, accuracy)
+        _warn_grid_error(accuracy)
     others = sol.n_solutions_found - 1
     if sol.start in ("loose", "dense"):
         lowest = "lowest" if sol.start == "loose" else "highest"
@@ -467,13 +474,13 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
     if not todo:
         return finished
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    first_run = " (first run: compiling, ≤ 1 min)" if _first_run_hint() else ""
+    first_run = _first_run_hint(progress=True)
     with Progress(*columns, console=err, transient=False) as bar:
         task = bar.add_task(f"sweep {case.name}: starting{first_run}", total=len(todo))
         if jobs == 1:
             for th, fp in todo:
                 def note(msg, th=th):
-                    bar.update(task, description=msg)
+                    bar.update(task, description=msg + ("" if finished else first_run))
                 res = sweep_inclination(case, th, hd_range, n, overshoot, progress=note)
                 write(res, target, fp)
                 finished.append(res)
@@ -594,7 +601,7 @@ def profiles(
     out.print(table)
     _print_grid_errors(case, [f"H/d {sol.H_over_d:g}" for sol in sols], accuracy)
     for sol, a in zip(sols, accuracy):
-        _warn_grid_error(case, a, f"H/d = {sol.H_over_d:g}")
+        _warn_grid_error(a, f"H/d = {sol.H_over_d:g}")
     out.print(f"wrote {target}/ (profiles.csv, summary.json{', profiles.png' if case.output.plot else ''})",
               highlight=False)
 
@@ -768,7 +775,8 @@ def _trace_for_data(case, thetas, hd_range, n, jobs):
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True) as bar:
-        task = bar.add_task(f"tracing {case.name} at {len(thetas)} inclination(s)", total=len(thetas))
+        task = bar.add_task(f"tracing {case.name} at {len(thetas)} inclination(s){_first_run_hint(progress=True)}",
+                            total=len(thetas))
 
         def note(th, done, total):
             bar.update(task, completed=done, description=f"traced θ = {th:g}°")
@@ -831,7 +839,8 @@ def fit(
     hd_range = _data_hd_range(hd, case, ds.frame["m_T_star"])
     _warn_bases(ds, case)
     err.print(ds.describe(), highlight=False, soft_wrap=True)
-    with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …") as st:
+    with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
+                    f"{_first_run_hint()}") as st:
         with Fitter(case, ds.frame, params, hd_range, grid_points, jobs=jobs, residual=residual,
                     progress=lambda msg: st.update(f"fit: {msg}")) as fitter:
             result = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)

@@ -18,6 +18,8 @@ from chutecli.analysis.accuracy import QUANTITIES, grid_error
 from chutecli.api import discretisation_error
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
+from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
+from chutecli.solution import solution_from_state
 from chutecli.sweep import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
 from conftest import CASES
 
@@ -138,7 +140,8 @@ def _traced_ratios(case, theta, hd):
     for s in states:
         est = discretisation_error(case, s.solution, traced=True)
         assert est.available, est.reason
-        r = min(ref, key=lambda r: abs(r.solution.flow_rate - s.solution.flow_rate))
+        # pair by hold-up: two of the three states at H/d 10.3 differ by only 0.35 % in ṁ*
+        r = min(ref, key=lambda r: abs(r.solution.holdup - s.solution.holdup))
         true = _true_errors(s.solution, r.solution)
         out.append({q: est.errors[q] / true[q] for q in QUANTITIES if abs(true[q]) > 1e-6})
     return out
@@ -161,6 +164,40 @@ def test_traced_states_under_the_asymptotic_surface():
     case = _case("smooth", 16.0, 20.0, ["model.free_surface=asymptotic"])
     (r,) = _traced_ratios(case, 16.0, 20.0)
     assert len(r) == 4 and all(0.9 <= v <= 1.25 for v in r.values()), r
+
+
+def _on_trace_grid(case, n):
+    """A state on the trace grid, without the trace (~20 s under the asymptotic surface): the
+    solve's solution carried to trace_grid(case, n) and re-converged there."""
+    sol = chutecli.solve(case, grid_points=n)
+    grid = trace_grid(case, n)
+    x0 = interpolate_state(sol.state, ds.Grid(sol.Y), grid, sol.parameters)
+    res = DiscreteProblem(sol.parameters, grid, NewtonOptions()).solve(x0)
+    assert res.converged, res.message
+    return solution_from_state(res.x, grid, sol.parameters, case_name=case.name, start="trace grid",
+                               converged=True, residual_norm=res.residual_norm, iterations=res.iterations)
+
+
+def test_a_state_on_the_asymptotic_trace_grid_is_estimated_on_its_family():
+    """traced=True takes the coarse grid from the trace family; the solve family's coarse grid
+    (top cell from T*(1)) would be a different discretisation. Truth: the solve at n = 1281."""
+    case = _case("smooth", 16.0, 20.0, ["model.free_surface=asymptotic"])
+    sol = _on_trace_grid(case, 161)
+    est = discretisation_error(case, sol, traced=True)
+    assert est.available, est.reason
+    true = _true_errors(sol, chutecli.solve(case, grid_points=REFERENCE_N))
+    for q in QUANTITIES:
+        assert 0.9 <= est.errors[q] / true[q] <= 1.25, q
+    other = discretisation_error(case, sol)  # as if it were a solve's solution
+    assert other.errors != est.errors
+
+
+def test_traced_picard_cases_still_get_an_estimate(smooth_case):
+    """--all/--mdot trace with Newton whatever numerics.method, so the Picard short cut is not taken."""
+    case = apply_overrides(smooth_case, ["numerics.method=picard"])
+    sol = chutecli.solve(smooth_case, grid_points=41)
+    assert discretisation_error(case, sol, 41, traced=True).available
+    assert not discretisation_error(case, sol, 41).available
 
 
 def test_the_coarse_trace_grid_is_of_the_same_family(smooth_case):

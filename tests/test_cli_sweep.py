@@ -583,6 +583,26 @@ def test_solve_all_rough_19(tmp_path):
     assert [r[-1] for r in rows] == ["yes" if v else "no" for v in df["stable"]]
 
 
+def test_solve_all_estimates_on_the_trace_family(tmp_path, monkeypatch):
+    """Wiring: each state of --all is estimated with traced=True, also under --method picard (the
+    trace is Newton's either way); test_accuracy.py checks what traced=True computes."""
+    import chutecli.cli
+
+    seen, real = [], chutecli.cli.discretisation_error
+
+    def spy(*args, **kw):
+        seen.append(kw.get("traced", False))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(chutecli.cli, "discretisation_error", spy)
+    result = invoke(["solve", SMOOTH, "--hd", "10.3", "--all", "--method", "picard", "--out", tmp_path / "o", *FAST])
+    assert result.exit_code == 0, result.stderr
+    assert seen == [True, True, True]
+    sols = json.loads((tmp_path / "o" / "summary.json").read_text(encoding="utf-8"))["solutions"]
+    assert all("reason" not in s["discretisation_error_estimate"] for s in sols)
+    assert "Richardson against 21 points" in " ".join(plain(result.stdout).split())
+
+
 def test_solve_mdot_smooth_16(tmp_path):
     out = tmp_path / "mdot"
     result = invoke(["solve", SMOOTH, "--theta", "16", "--mdot", "17", "--out", out, *FAST])
