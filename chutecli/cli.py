@@ -235,7 +235,7 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
                  "locked": f"{row.locked_fraction:.3f}", "regime": row.regime, "stable": "yes" if row.stable else "no"}
         table.add_row(*(cells[c] for c in cols))
     out.print(table)
-    _print_grid_errors(case, [f"#{k}" for k in range(1, len(states) + 1)], accuracy)
+    _print_grid_errors([f"#{k}" for k in range(1, len(states) + 1)], accuracy)
     for k, a in enumerate(accuracy, start=1):
         _warn_grid_error(a, f"state #{k}")
     out.print(f"wrote {target}/ (solutions.csv, summary.json, profile-1..{len(states)}.csv"
@@ -265,7 +265,7 @@ def _worst_grid_error(accuracy) -> str:
     return "n/a" if worst is None else f"{ERROR_LABELS[worst[0]]} {_percent(worst[1])}"
 
 
-def _print_grid_errors(case, names, accuracy) -> None:
+def _print_grid_errors(names, accuracy) -> None:
     """One line under a table of several solutions: the largest estimated grid error of each.
 
     Under the table, not in it: one more column squeezes the numbers of an
@@ -599,7 +599,7 @@ def profiles(
         table.add_row(f"{sol.H_over_d:g}", f"{sol.holdup:.4g}", f"{sol.flow_rate:.4g}", f"{sol.nu.max():.3f}",
                       f"{sol.dense_thickness_d:.2f}", f"{sol.surface_sharpness_d:.2f}", sol.regime)
     out.print(table)
-    _print_grid_errors(case, [f"H/d {sol.H_over_d:g}" for sol in sols], accuracy)
+    _print_grid_errors([f"H/d {sol.H_over_d:g}" for sol in sols], accuracy)
     for sol, a in zip(sols, accuracy):
         _warn_grid_error(a, f"H/d = {sol.H_over_d:g}")
     out.print(f"wrote {target}/ (profiles.csv, summary.json{', profiles.png' if case.output.plot else ''})",
