@@ -190,9 +190,10 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
     from .sweep import states_at_depth, states_at_feed
 
     what = f"ṁ* = {mdot:g}" if mdot is not None else f"H/d = {case.flow.H_over_d:g}"
+    hint = _first_run_hint()
     with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …"
-                    f"{_first_run_hint()}") as st:
-        note = lambda msg: st.update(msg + _first_run_hint())  # noqa: E731
+                    f"{hint}") as st:
+        note = lambda msg: st.update(msg + hint)  # noqa: E731
         if mdot is not None:
             states = states_at_feed(case, case.flow.theta_deg, mdot, grid_points=grid_points, progress=note)
         else:

@@ -18,9 +18,10 @@ from chutecli.analysis.accuracy import QUANTITIES, grid_error
 from chutecli.api import discretisation_error
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
-from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
+from chutecli.numerics.family import ChuteFamily
 from chutecli.solution import solution_from_state
 from chutecli.sweep import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
+from chutecli.sweep import _on_trace_grid as sweep_on_trace_grid
 from conftest import CASES
 
 REFERENCE_N = 1281
@@ -168,14 +169,14 @@ def test_traced_states_under_the_asymptotic_surface():
 
 def _on_trace_grid(case, n):
     """A state on the trace grid, without the trace (~20 s under the asymptotic surface): the
-    solve's solution carried to trace_grid(case, n) and re-converged there."""
+    solve's solution re-converged on trace_grid(case, n) as the sweep does with its seeds."""
     sol = chutecli.solve(case, grid_points=n)
-    grid = trace_grid(case, n)
-    x0 = interpolate_state(sol.state, ds.Grid(sol.Y), grid, sol.parameters)
-    res = DiscreteProblem(sol.parameters, grid, NewtonOptions()).solve(x0)
-    assert res.converged, res.message
-    return solution_from_state(res.x, grid, sol.parameters, case_name=case.name, start="trace grid",
-                               converged=True, residual_norm=res.residual_norm, iterations=res.iterations)
+    family = ChuteFamily(sol.parameters, trace_grid(case, n), case.numerics.lock_smoothing)
+    x = sweep_on_trace_grid(sol, family, case)
+    assert x is not None
+    # the sweep's helper returns the converged state only; the estimate does not read these two
+    return solution_from_state(x, family.grid, sol.parameters, case_name=case.name, start="trace grid",
+                               converged=True, residual_norm=float("nan"), iterations=0)
 
 
 def test_a_state_on_the_asymptotic_trace_grid_is_estimated_on_its_family():

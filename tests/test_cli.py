@@ -131,13 +131,11 @@ def test_an_unavailable_grid_error_says_why(tmp_path):
     assert est["mdot_star"] is None and "did not converge" in est["reason"]
 
 
-GRID_WARN = 0.01  # cli.GRID_ERROR_WARN, restated: the threshold README documents
-
-
 def test_profiles_report_each_grid_error(tmp_path):
     """chute profiles: one estimate per depth, the same as chute solve's at that depth; the
     thick block (H/d = 60, T*(1) 2.9 % off, see above) gets its warning."""
     from chutecli.api import discretisation_error
+    from chutecli.cli import GRID_ERROR_WARN
 
     result = invoke(["profiles", SMOOTH, "--hd", "5,60", "--out", tmp_path / "o"])
     assert result.exit_code == 0, result.stderr
@@ -148,7 +146,7 @@ def test_profiles_report_each_grid_error(tmp_path):
     est = sols[1]["discretisation_error_estimate"]
     assert (est["grid_points"], est["coarse_grid_points"]) == (161, 81)
     assert {q: est[q] for q in expected} == pytest.approx(expected, rel=1e-9)
-    assert abs(sols[0]["discretisation_error_estimate"]["mdot_star"]) < GRID_WARN
+    assert abs(sols[0]["discretisation_error_estimate"]["mdot_star"]) < GRID_ERROR_WARN
     stdout, stderr = " ".join(plain(result.stdout).split()), " ".join(plain(result.stderr).split())
     assert "H/d 5: " in stdout and "H/d 60: T*(1) +2.9 %" in stdout
     assert "warning (H/d = 60): the estimated discretisation error of T*(1) is +2.9 % with -n 161" in stderr
