@@ -12,6 +12,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from .errors import SolverError
 from .model.equations import volume_fraction_from_logit
 from .model.parameters import FlowParameters
 from .numerics import discretisation as ds
@@ -23,14 +24,23 @@ from .solution import Solution, solution_from_state
 SCAN_DEFAULTS = {"lnT_range": shooting.LN_T_TOP_RANGE, "n_scan": 145, "n_steps": 400}
 
 
-class SolverError(RuntimeError):
-    """The solver did not converge; the message says where and how far off."""
+def no_steady_state_hint(prm: FlowParameters) -> str:
+    """Why no steady state may exist at this inclination, or "" (for a "no solution" message).
 
-    def __init__(self, message, *, residual_norm=float("nan"), iterations=0, parameters=None):
-        super().__init__(message)
-        self.residual_norm = residual_norm
-        self.iterations = iterations
-        self.parameters = parameters
+    At or below the wall friction angle δ friction at the base can hold a
+    dense layer at rest; where tan θ exceeds sin φ no part of the layer can
+    lock, and a layer steep enough accelerates: collisions cannot dissipate
+    what gravity supplies, so no fully developed state exists.
+    """
+    theta = np.degrees(prm.theta)
+    delta = np.degrees(np.arctan(prm.tan_delta))
+    if prm.B <= prm.tan_delta:
+        return (f"θ = {theta:g}° is at or below the wall friction angle δ = {delta:g}°: wall friction alone can "
+                f"hold a dense layer at rest, and a steady flowing state may not exist")
+    if prm.B >= prm.sin_phi:
+        return (f"θ = {theta:g}° is steep: tan θ = {prm.B:.3g} exceeds sin φ = {prm.sin_phi:.3g}, so friction "
+                f"cannot lock any part of the layer, and the layer may accelerate without reaching a steady state")
+    return ""
 
 
 def _describe(prm: FlowParameters) -> str:
@@ -321,11 +331,8 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     solutions, failure = _converge_seeds(case, problem, prm, scan_options)
     if not solutions:
         if failure is None:
-            hint = ""
-            if prm.B <= prm.tan_delta:
-                hint = (f" (θ is at or below the wall friction angle δ = {np.degrees(np.arctan(prm.tan_delta)):g}°: "
-                        f"wall friction alone can hold a dense layer at rest, and a steady flowing state "
-                        f"may not exist)")
+            hint = no_steady_state_hint(prm)
+            hint = f" ({hint})" if hint else ""
             raise SolverError(
                 f"no steady solution found: the surface-temperature scan over ln T*(1) in "
                 f"{tuple(scan_options['lnT_range'])} bracketed no root{hint}; {_describe(prm)}", parameters=prm)

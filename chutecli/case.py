@@ -33,6 +33,7 @@ except ModuleNotFoundError:  # Python 3.10: same parser, different name
 
 import tomli_w
 
+from chutecli.errors import CaseError
 from chutecli.model.parameters import FlowParameters, make_flow_parameters
 
 __all__ = [
@@ -109,15 +110,22 @@ _FCC_PACKING = 0.7405
 # A range such as "0:90:1e-9" would otherwise try to build a huge tuple.
 _MAX_ANGLES = 10_000
 
-
-class CaseError(ValueError):
-    """An invalid case file, override or flow setting.
-
-    The message is a single line ``"<source>: <section.key>: <what was wrong>"``.
-    """
-
-    def __init__(self, message: str):
-        super().__init__(" ".join(str(message).split()))
+#: Limits of the numerical options (README "Limits"): beyond them an answer is no longer an answer
+#: (a tolerance that stops Newton before it converges), or the run cannot finish (memory, round-off).
+#: 20001 points: 4 s for one Newton solve, residual round-off floor ~5e-11 (≈ N × 2e-15), under the
+#: default tolerance with room; the scaled residual of the box scheme stops meaning "converged"
+#: above 1e-6 (Newton converges quadratically: every converged default solve is below 1e-10).
+GRID_POINTS_RANGE = (3, 20001)
+TOLERANCE_RANGE = (1e-13, 1e-6)
+MAX_ITERATIONS_RANGE = (1, 10_000)
+#: ε of the smoothed kink is relative to the collisional pressure; 0.1 already rounds it visibly.
+LOCK_SMOOTHING_RANGE = (0.0, 0.1)
+#: Depths: H/d above 1e4 (10 m of 1 mm beads) overflows the surface scan's exponentials.
+H_OVER_D_RANGE = (0.0, 1e4)
+#: A case name is a label that also names the default output folder ./chute-out/<name>/.
+NAME_MAX_LENGTH = 100
+#: Case files above this size are refused before they are read (a case is a few hundred bytes).
+MAX_CASE_FILE_BYTES = 1 << 20
 
 
 # ---------------------------------------------------------------------------
@@ -565,6 +573,35 @@ def _each(check: Callable[[float], str | None]) -> Callable[[tuple[float, ...]],
 
 _positive = _above(0.0)
 _non_negative = _above(0.0, inclusive=True)
+_depth = _interval(*H_OVER_D_RANGE, lo_open=True, hi_open=False)
+
+
+def _name_problem(x: str) -> str | None:
+    """Why ``x`` cannot be a case name, or None.
+
+    The name becomes a folder name (``./chute-out/<name>/``), so it must not
+    leave that folder or make an unusable one: no path separators, no leading
+    dot (``..``, hidden folders), no control characters (NUL, newline), at
+    most :data:`NAME_MAX_LENGTH` characters.
+    """
+    if not x.strip():
+        return "must not be empty"
+    if len(x) > NAME_MAX_LENGTH:
+        return f"must be at most {NAME_MAX_LENGTH} characters (it names the output folder; this has {len(x)})"
+    if any(ord(c) < 32 or ord(c) == 127 for c in x):
+        return "must not contain control characters (newline, tab, NUL)"
+    if "/" in x or "\\" in x:
+        return "must not contain '/' or '\\' (it names the output folder ./chute-out/<name>/)"
+    if x.startswith(".") or x != x.strip():
+        return "must not start with '.' or begin or end with spaces (it names the output folder)"
+    return None
+
+
+def safe_name(text: str) -> str:
+    """A valid case name made from ``text`` (a file stem): offending characters become '_'."""
+    out = "".join("_" if (ord(c) < 32 or ord(c) == 127 or c in "/\\") else c for c in text).strip()
+    out = out.lstrip(".").strip()[:NAME_MAX_LENGTH].strip()
+    return out or "case"
 _restitution = _interval(0.0, 1.0, lo_open=True, hi_open=False)
 _angle = _interval(0.0, 90.0, lo_open=True, hi_open=True)
 
@@ -687,17 +724,17 @@ _SECTIONS: dict[str, _Section] = {
         Flow,
         {
             "theta_deg": _Key("number", check=_angle),
-            "H_over_d": _Key("number", check=_positive),
+            "H_over_d": _Key("number", check=_depth),
         },
         required=True,
     ),
     "numerics": _Section(
         Numerics,
         {
-            "grid_points": _Key("integer", 161, _above(3, inclusive=True)),
-            "tolerance": _Key("number", 1e-10, _positive),
-            "max_iterations": _Key("integer", 60, _above(1, inclusive=True)),
-            "lock_smoothing": _Key("number", 0.0, _non_negative),
+            "grid_points": _Key("integer", 161, _interval(*GRID_POINTS_RANGE, lo_open=False, hi_open=False)),
+            "tolerance": _Key("number", 1e-10, _interval(*TOLERANCE_RANGE, lo_open=False, hi_open=False)),
+            "max_iterations": _Key("integer", 60, _interval(*MAX_ITERATIONS_RANGE, lo_open=False, hi_open=False)),
+            "lock_smoothing": _Key("number", 0.0, _interval(*LOCK_SMOOTHING_RANGE, lo_open=False, hi_open=False)),
             "start": _Key("string", "loose", _one_of(lambda: START_STRATEGIES)),
             "method": _Key("string", "newton", _one_of(lambda: SOLVER_METHODS)),
         },
@@ -713,8 +750,8 @@ _SECTIONS: dict[str, _Section] = {
         Sweep,
         {
             "theta_deg": _Key("angles", (), _each(_angle)),
-            "H_over_d_min": _Key("number", 1.0, _positive),
-            "H_over_d_max": _Key("number", 60.0, _positive),
+            "H_over_d_min": _Key("number", 1.0, _depth),
+            "H_over_d_max": _Key("number", 60.0, _depth),
         },
         cross_checks=(_depth_range_ordered,),
     ),
@@ -722,7 +759,7 @@ _SECTIONS: dict[str, _Section] = {
 
 # Top-level scalar keys; the name defaults to the file stem.
 _TOP_LEVEL: dict[str, _Key] = {
-    "name": _Key("string", None, _not_empty),
+    "name": _Key("string", None, _name_problem),
     "description": _Key("string", ""),
 }
 
@@ -865,7 +902,7 @@ def _build_case(raw: dict[str, Any], loc: _Locator, default_name: str) -> Case:
         else:
             top[key] = kspec.default
     if top["name"] is None:
-        top["name"] = default_name
+        top["name"] = safe_name(default_name)
 
     sections: dict[str, Any] = {}
     for section, spec in _SECTIONS.items():
@@ -883,6 +920,37 @@ def _build_case(raw: dict[str, Any], loc: _Locator, default_name: str) -> Case:
 # ---------------------------------------------------------------------------
 # Public entry points.
 # ---------------------------------------------------------------------------
+
+
+def read_small_file(p: Path, limit: int, error: Callable[[str], Exception], what: str) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes; raises ``error(why)`` otherwise.
+
+    Devices, pipes and folders are refused before reading (``/dev/zero``
+    would never end), and so is a file larger than any sane input.
+    """
+    import os
+    import stat
+
+    try:
+        info = os.stat(p)
+    except FileNotFoundError:
+        raise error("no such file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
+        raise error(f"cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(f"is a folder, expected {what}")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"not a regular file (a device, pipe or socket), expected {what}")
+    if info.st_size > limit:
+        raise error(f"{info.st_size} bytes is too large for {what} (at most {limit} bytes)")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(f"cannot read: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise error(f"too large for {what} (at most {limit} bytes)")
+    return data
 
 
 def load_case(path: str | Path) -> Case:
@@ -903,16 +971,17 @@ def load_case(path: str | Path) -> Case:
     CaseError
         If the file is missing, unreadable, not TOML, or fails validation.
     """
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        from .errors import ArgumentTypeError
+
+        raise ArgumentTypeError(f"load_case: path: expected a file path (str or pathlib.Path), "
+                                f"got {type(path).__name__}")
     source = str(path)
     p = Path(path)
+    data = read_small_file(p, MAX_CASE_FILE_BYTES, lambda why: CaseError(f"{source}: {why}"), "a case file")
     try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise CaseError(f"{source}: no such file") from None
-    except OSError as exc:
-        raise CaseError(f"{source}: cannot read: {exc.strerror or exc}") from None
-    try:
-        raw = tomllib.loads(data.decode("utf-8"))
+        # A UTF-8 byte-order mark (some Windows editors write one) is not TOML, but harmless.
+        raw = tomllib.loads(data.decode("utf-8-sig"))
     except UnicodeDecodeError as exc:
         raise CaseError(f"{source}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:

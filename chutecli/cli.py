@@ -1,11 +1,18 @@
 """The ``chute`` command line.  Commands parse, call the API, print and exit.
 
 Exit codes: 0 success; 1 the solver did not converge (no result files are
-written); 2 bad input (case file, ``--set``, options, data files).
+written); 2 bad input (case file, ``--set``, options, data files, an unusable
+or busy output folder), always as one line and before any work; 130
+interrupted; 70 an internal error (a defect: one line, and the traceback with
+``CHUTECLI_DEBUG=1``).
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -14,12 +21,72 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+from typer.core import TyperGroup
 
 from . import __version__
-from .api import NOT_FOR_PICARD, SolverError, discretisation_error, solve as solve_case
-from .case import START_STRATEGIES, CaseError, apply_overrides, default_case, load_case
+from .api import NOT_FOR_PICARD, discretisation_error, no_steady_state_hint, solve as solve_case
+from .case import (GRID_POINTS_RANGE, H_OVER_D_RANGE, SOLVER_METHODS, START_STRATEGIES, CaseError, apply_overrides,
+                   default_case, load_case)
+from .errors import OutputError, SolverError, one_line
+
+try:  # Typer ≥ 0.20 carries its own copy of click
+    from typer._click.exceptions import ClickException, UsageError
+except ImportError:  # pragma: no cover
+    from click.exceptions import ClickException, UsageError
+try:
+    from typer._click.exceptions import NoArgsIsHelpError
+except ImportError:  # pragma: no cover
+    NoArgsIsHelpError = ()
+
+EXIT_NOT_CONVERGED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+#: sysexits.h's EX_SOFTWARE: an exception the code did not expect, i.e. a defect.
+EXIT_INTERNAL = 70
+
+
+class _OneLineErrors(TyperGroup):
+    """Every error the user can cause is one line on stderr; none is a traceback.
+
+    Click's usage errors (a float that is not one, an unknown option, a value
+    out of range) are written as ``error: <what>`` instead of Typer's boxed
+    panel.  An exception that nothing expected is a defect: it is reported in
+    one line with exit code 70, and ``CHUTECLI_DEBUG=1`` re-raises it so that
+    the traceback can be read (the test suite sets it).
+    """
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        # numpy's overflow and invalid-value warnings come from trajectories the scan discards on
+        # purpose; they tell a user of the command line nothing.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            rv = super().main(args=args, prog_name=prog_name or "chute", complete_var=complete_var,
+                              standalone_mode=False, **extra)
+        except NoArgsIsHelpError as exc:  # `chute` alone, `chute sweep` with no arguments: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        except UsageError as exc:
+            where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            _err_line(f"{one_line(exc.format_message())}{where}")
+            sys.exit(exc.exit_code)
+        except ClickException as exc:
+            _err_line(one_line(exc.format_message()))
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            _err_line("interrupted")
+            sys.exit(EXIT_INTERRUPTED)
+        except (Exception, MemoryError) as exc:  # noqa: BLE001  (the last line of defence)
+            if os.environ.get("CHUTECLI_DEBUG"):
+                raise
+            what = "out of memory" if isinstance(exc, MemoryError) else f"{type(exc).__name__}: {exc}"
+            _err_line(f"internal error ({one_line(what)[:300]}); this is a defect of chutecli, please report it "
+                      f"with the command line (CHUTECLI_DEBUG=1 shows the traceback)")
+            sys.exit(EXIT_INTERNAL)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
 
 app = typer.Typer(
+    cls=_OneLineErrors,
     no_args_is_help=True,
     add_completion=False,
     help="Steady frictional–collisional granular chute flow (Johnson, Nott & Jackson, JFM 210, 1990).",
@@ -27,8 +94,9 @@ app = typer.Typer(
 out = Console()
 err = Console(stderr=True)
 
-EXIT_NOT_CONVERGED = 1
-EXIT_BAD_INPUT = 2
+
+def _err_line(message: str):
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
 CaseArg = Annotated[
     Optional[Path],
@@ -61,18 +129,29 @@ def _first_run_hint(progress: bool = False) -> str:
     show, which should not look like a hang.  Every update of the status
     carries it (the first update comes before the compiling starts); a
     progress bar's one-line description (``progress``) has it until the first
-    item is done."""
+    item is done.  Empty when the kernels are off or already in the cache."""
     from .numerics import compiled
 
-    if not compiled.wanted():
+    if not compiled.wanted() or compiled.cached():
         return ""
     return " (first run: compiling, ≤ 1 min)" if progress else \
         "\n  (a first run on a machine compiles the kernels: up to a minute)"
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT):
-    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    _err_line(one_line(message))
     raise typer.Exit(code)
+
+
+def _stage(message: str):
+    """A progress line for a log: when stderr is not a terminal, rich draws no live bar or spinner."""
+    if not err.is_terminal:
+        err.print(message, highlight=False, soft_wrap=True)
+
+
+def _bad(option: str, message: str):
+    """A bad option value: one line naming the option, exit 2."""
+    _fail(f"{option}: {message}")
 
 
 def _load(case_path: Optional[Path], assignments: Optional[list[str]]):
@@ -85,11 +164,42 @@ def _load(case_path: Optional[Path], assignments: Optional[list[str]]):
     return case
 
 
-def _check_target(target: Path):
-    """Fail early (exit 2) when the output folder cannot be one."""
-    if target.exists() and not target.is_dir():
-        _fail(f"--out {target}: exists and is not a folder")
-    return target
+def _target(out_dir: Optional[Path], case, suffix: str = "") -> tuple[Path, str]:
+    """The output folder and how to name it in a message.
+
+    The default ./<output.directory>/<name><suffix>/ cannot leave
+    output.directory: a case name has no path separators and no leading dot.
+    """
+    if out_dir is not None:
+        return out_dir, f"--out {out_dir}"
+    return Path(case.output.directory) / f"{case.name}{suffix}", \
+        f"output folder {Path(case.output.directory) / (case.name + suffix)} (output.directory of the case)"
+
+
+@contextmanager
+def _writing(target: Path, where: str):
+    """Open the run's output folder (checked, locked; see output/files.py) around the work."""
+    from .output.files import OutputFolder
+
+    folder = OutputFolder(target, where)
+    try:
+        folder.__enter__()
+    except OutputError as exc:
+        _fail(str(exc))
+    try:
+        yield folder
+    except BaseException as exc:
+        folder.__exit__(type(exc), exc, exc.__traceback__)
+        raise
+    folder.__exit__(None, None, None)
+
+
+def _grid_points(value: Optional[int], option: str = "--grid-points") -> Optional[int]:
+    lo, hi = GRID_POINTS_RANGE
+    if value is not None and not lo <= value <= hi:
+        _bad(option, f"must be in [{lo}, {hi}] (beyond {hi} points round-off exceeds the default tolerance); "
+                     f"got {value}")
+    return value
 
 
 def _with_flow(case, theta, hd):
@@ -151,36 +261,48 @@ def solve(
     from .output.files import staged_directory, to_json, write_atomic
     from .output.tables import profile_frame, summary_dict
 
-    case = _with_flow(_load(case_path, list(set_ or []) + ([f"numerics.method={method}"] if method else [])),
-                      theta, hd)
+    if method is not None and method not in SOLVER_METHODS:
+        _bad("--method", f"must be one of {', '.join(SOLVER_METHODS)}; got {method!r}")
     if start is not None and start not in START_STRATEGIES:
-        raise typer.BadParameter(f"must be one of {', '.join(START_STRATEGIES)}; got {start!r}",
-                                 param_hint="--start")
-    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / case.name)
-    if all_ or mdot is not None:
-        if mdot is not None and not (np.isfinite(mdot) and mdot > 0):
-            raise typer.BadParameter(f"must be a positive number; got {mdot!r}", param_hint="--mdot")
-        _solve_many(case, target, grid_points, plot and case.output.plot, mdot)
-        return
-    with err.status(f"solving {case.name} at θ = {case.flow.theta_deg:g}°, H/d = {case.flow.H_over_d:g} …"
-                    f"{_first_run_hint()}"):
-        try:
-            sol = solve_case(case, start=start, grid_points=grid_points)
-        except SolverError as exc:
-            _fail(str(exc), EXIT_NOT_CONVERGED)
-        except CaseError as exc:
-            _fail(str(exc))
+        _bad("--start", f"must be one of {', '.join(START_STRATEGIES)}; got {start!r}")
+    if mdot is not None and not (np.isfinite(mdot) and mdot > 0):
+        _bad("--mdot", f"must be a positive number; got {mdot!r}")
+    _grid_points(grid_points)
+    case = _with_flow(_load(case_path, set_), theta, hd)
+    if method is not None:
+        case = _override(case, "--method", f"numerics.method={method}")
+    target, where = _target(out_dir, case)
+    with _writing(target, where):
+        if all_ or mdot is not None:
+            _solve_many(case, target, grid_points, plot and case.output.plot, mdot)
+            return
+        with err.status(f"solving {case.name} at θ = {case.flow.theta_deg:g}°, H/d = {case.flow.H_over_d:g} …"
+                        f"{_first_run_hint()}"):
+            try:
+                sol = solve_case(case, start=start, grid_points=grid_points)
+            except SolverError as exc:
+                _fail(str(exc), EXIT_NOT_CONVERGED)
+            except CaseError as exc:
+                _fail(str(exc))
 
-    accuracy = discretisation_error(case, sol, grid_points)
-    with staged_directory(target) as stage:
-        profile_frame(sol).to_csv(stage / "profile.csv", index=False, float_format="%.10g")
-        write_atomic(stage / "summary.json", to_json(summary_dict(sol, case, accuracy)))
-        if plot and case.output.plot:
-            from .output.figures import plot_profile
+        accuracy = discretisation_error(case, sol, grid_points)
+        with staged_directory(target) as stage:
+            profile_frame(sol).to_csv(stage / "profile.csv", index=False, float_format="%.10g")
+            write_atomic(stage / "summary.json", to_json(summary_dict(sol, case, accuracy)))
+            if plot and case.output.plot:
+                from .output.figures import plot_profile
 
-            plot_profile(sol, stage / "profile.png", title=case.name)
+                plot_profile(sol, stage / "profile.png", title=case.name)
 
     _print_solution(case, sol, target, wrote_plot=plot and case.output.plot, accuracy=accuracy)
+
+
+def _override(case, option: str, assignment: str):
+    """One ``section.key=value`` from a command-line option, its errors naming that option."""
+    try:
+        return apply_overrides(case, [assignment], source=option)
+    except CaseError as exc:
+        _fail(str(exc).replace(f"{option} {assignment.partition('=')[0]}", option, 1))
 
 
 def _solve_many(case, target: Path, grid_points, plot, mdot):
@@ -345,6 +467,8 @@ def _parse_hd_range(text: Optional[str], case):
         raise typer.BadParameter(f"expected MIN:MAX, e.g. 1:60; got {text!r}", param_hint="--hd")
     if not (0 < lo < hi) or not np.isfinite(hi):
         raise typer.BadParameter(f"need 0 < MIN < MAX; got {text!r}", param_hint="--hd")
+    if hi > H_OVER_D_RANGE[1]:
+        raise typer.BadParameter(f"H/d must be at most {H_OVER_D_RANGE[1]:g}; got {text!r}", param_hint="--hd")
     return lo, hi
 
 
@@ -400,21 +524,41 @@ def sweep(
     also kept in inclinations/theta-<θ>/ as soon as it finishes, so an
     interrupted sweep can be continued with --resume.
     """
-    from .output.sweep_files import fingerprint, load_inclination, write_combined, write_inclination
+    from .output.sweep_files import write_combined
 
     case = _load(case_path, set_)
     thetas = _parse_thetas(theta, case)
     hd_range = _parse_hd_range(hd, case)
-    n = int(grid_points or case.numerics.grid_points)
-    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-sweep")
+    n = int(_grid_points(grid_points) or case.numerics.grid_points)
+    target, where = _target(out_dir, case, "-sweep")
     for th in thetas:
         _with_flow(case, th, hd_range[0])  # validates each θ like the file does
+    other = _other_free_surface(case) if compare_free_surface else None
+
+    with _writing(target, where) as folder:
+        results = _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume)
+        if not any(r.curves for r in results):
+            _fail(_no_curve_message(case, results, hd_range, n), EXIT_NOT_CONVERGED)
+        write_combined(case, results, target, hd_range, n, plot=plot and case.output.plot)
+        _print_sweep(case, results, target, plot and case.output.plot)
+        if other is not None:
+            _compare_free_surface(folder, case, other, results, thetas, hd_range, n, overshoot, jobs, target,
+                                  resume, plot)
+
+
+def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume):
+    """Every inclination of a sweep: those finished earlier (--resume) and the rest, traced now."""
+    from .output.sweep_files import fingerprint, inclination_folder, load_inclination, write_inclination
 
     results, todo = [], []
     for th in thetas:
         fp = fingerprint(case, th, hd_range, n, overshoot)
         done = load_inclination(target, th, fp) if resume else None
-        (results.append(done) if done is not None else todo.append((th, fp)))
+        if done is not None:
+            folder.keep(inclination_folder(target, th))
+            results.append(done)
+        else:
+            todo.append((th, fp))
     if resume and results:
         err.print(f"resuming: {len(results)} of {len(thetas)} inclinations already finished in {target}",
                   highlight=False)
@@ -423,47 +567,52 @@ def sweep(
     except KeyboardInterrupt:
         err.print(f"interrupted: finished inclinations are kept in {target}/inclinations; rerun with --resume",
                   highlight=False)
-        raise typer.Exit(130)
-    write_combined(case, results, target, hd_range, n, plot=plot and case.output.plot)
-    _print_sweep(case, results, target, plot and case.output.plot)
-    if compare_free_surface:
-        _compare_free_surface(case, thetas, hd_range, n, overshoot, jobs, target, resume, plot)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    return results
 
 
-def _compare_free_surface(case, thetas, hd_range, n, overshoot, jobs, target, resume, plot):
-    from .output.figures import compare_curves_figure, save_figure
-    from .output.sweep_files import fingerprint, load_inclination, write_combined, write_inclination
+def _no_curve_message(case, results, hd_range, n) -> str:
+    """Why a sweep found nothing at any inclination, in one line."""
+    thetas = sorted(r.theta_deg for r in results)
+    text = (f"no steady solution found at θ = {', '.join(f'{t:g}' for t in thetas)}° for H/d "
+            f"{hd_range[0]:g}–{hd_range[1]:g} (N = {n}): the surface-temperature scan bracketed no root at any "
+            f"seed depth")
+    hints = {no_steady_state_hint(case.flow_parameters(theta_deg=t, H_over_d=hd_range[0])) for t in thetas} - {""}
+    if hints:
+        text += "; " + "; ".join(sorted(hints))
+    if case.numerics.max_iterations < 20:
+        text += f"; numerics.max_iterations = {case.numerics.max_iterations} may be too few for Newton"
+    return text + "; nothing written"
 
+
+def _other_free_surface(case):
+    """The case with the other free-surface condition (for --compare-free-surface)."""
     other_name = "asymptotic" if case.model.free_surface == "force-balance" else "force-balance"
     sets = [f"model.free_surface={other_name}"]
     if other_name == "asymptotic":
         sets += ["model.kinetic_pressure=true", "model.f4=false"]  # the asymptote needs the full theory
     try:
-        other = apply_overrides(case, sets)
+        return apply_overrides(case, sets, source="--compare-free-surface")
     except CaseError as exc:
         _fail(str(exc))
-    folder = target / f"compare-{other_name}"
-    done, todo = [], []
-    for th in thetas:
-        fp = fingerprint(other, th, hd_range, n, overshoot)
-        prev = load_inclination(folder, th, fp) if resume else None
-        (done.append(prev) if prev is not None else todo.append((th, fp)))
-    done += _run_inclinations(other, todo, hd_range, n, overshoot, jobs, folder, write_inclination)
-    write_combined(other, done, folder, hd_range, n, plot=False)
-    first = {r.theta_deg: r for r in load_all(target, case, thetas, hd_range, n, overshoot)}
+
+
+def _compare_free_surface(folder, case, other, first, thetas, hd_range, n, overshoot, jobs, target, resume, plot):
+    from .output.figures import compare_curves_figure, save_figure
+    from .output.files import staged_directory
+    from .output.sweep_files import write_combined
+
+    sub = target / f"compare-{other.model.free_surface}"
+    done = _sweep_into(folder, other, thetas, hd_range, n, overshoot, jobs, sub, resume)
+    write_combined(other, done, sub, hd_range, n, plot=False)
     if plot and case.output.plot:
-        fig = compare_curves_figure(list(first.values()), done,
-                                    (f"free surface: {case.model.free_surface}", f"free surface: {other_name}"),
+        fig = compare_curves_figure(first, done,
+                                    (f"free surface: {case.model.free_surface}",
+                                     f"free surface: {other.model.free_surface}"),
                                     title=f"{case.name}: free-surface conditions compared")
-        save_figure(fig, target / "curves-compare.png")
-    out.print(f"wrote {folder}/ and {target}/curves-compare.png", highlight=False)
-
-
-def load_all(target, case, thetas, hd_range, n, overshoot):
-    from .output.sweep_files import fingerprint, load_inclination
-
-    return [r for r in (load_inclination(target, th, fingerprint(case, th, hd_range, n, overshoot))
-                        for th in thetas) if r is not None]
+        with staged_directory(target) as stage:
+            save_figure(fig, stage / "curves-compare.png")
+    out.print(f"wrote {sub}/ and {target}/curves-compare.png", highlight=False)
 
 
 def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
@@ -482,6 +631,7 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
             for th, fp in todo:
                 def note(msg, th=th):
                     bar.update(task, description=msg + ("" if finished else first_run))
+                _stage(f"sweep {case.name}: tracing θ = {th:g}° ({len(finished) + 1} of {len(todo)})")
                 res = sweep_inclination(case, th, hd_range, n, overshoot, progress=note)
                 write(res, target, fp)
                 finished.append(res)
@@ -496,6 +646,7 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
                 futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp)
                            for th, fp in todo}
                 bar.update(task, description=f"sweep {case.name}: starting {k} processes{first_run}")
+                _stage(f"sweep {case.name}: tracing {len(todo)} inclinations in {k} processes")
                 for fut in as_completed(futures):
                     bar.update(task, description=f"sweep {case.name} ({k} processes)")
                     th, fp = futures[fut]
@@ -503,6 +654,7 @@ def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
                     write(res, target, fp)
                     finished.append(res)
                     bar.advance(task)
+                    _stage(f"sweep {case.name}: θ = {th:g}° done ({len(finished)} of {len(todo)})")
     return finished
 
 
@@ -557,10 +709,6 @@ def profiles(
     Writes profiles.png, profiles.csv (all depths, a column H_over_d) and
     summary.json, with each depth's estimated grid error (as chute solve).
     """
-    from .output.figures import plot_profiles
-    from .output.files import staged_directory, to_json, write_atomic
-    from .output.tables import profile_frame, summary_dict
-
     case = _with_flow(_load(case_path, set_), theta, None)
     try:
         depths = [float(v) for v in hd.split(",") if v.strip()]
@@ -568,9 +716,27 @@ def profiles(
         raise typer.BadParameter(f"expected comma-separated numbers, got {hd!r}", param_hint="--hd")
     if not depths or any(not (np.isfinite(a) and a > 0) for a in depths):
         raise typer.BadParameter(f"every H/d must be a positive number; got {hd!r}", param_hint="--hd")
+    for a in depths:
+        _with_flow(case, None, a)  # the bounds of a file's H/d
+    if len(depths) > MAX_PROFILE_DEPTHS:
+        _bad("--hd", f"at most {MAX_PROFILE_DEPTHS} depths on one figure; got {len(depths)}")
     if start is not None and start not in START_STRATEGIES:
         raise typer.BadParameter(f"must be one of {', '.join(START_STRATEGIES)}; got {start!r}", param_hint="--start")
-    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-profiles")
+    _grid_points(grid_points)
+    target, where = _target(out_dir, case, "-profiles")
+    with _writing(target, where):
+        _profiles_into(case, depths, start, grid_points, target)
+
+
+#: `chute profiles` draws every depth on one figure: more than this many curves cannot be told apart.
+MAX_PROFILE_DEPTHS = 20
+
+
+def _profiles_into(case, depths, start, grid_points, target):
+    from .output.figures import plot_profiles
+    from .output.files import staged_directory, to_json, write_atomic
+    from .output.tables import profile_frame, summary_dict
+
     sols = []
     with err.status(f"solving {case.name} at {len(depths)} depths …{_first_run_hint()}"):
         for a in depths:
@@ -704,26 +870,32 @@ def compare(
     entry condition.  Writes comparison.csv, metrics.json and compare.png
     (profiles.csv and profiles.png with --profiles).
     """
-    from .analysis.compare import compare_points, compare_profile, metrics
-    from .analysis.curves import states_at_levels
-    from .output.compare_files import write_compare
-
     case = _load(case_path, set_)
-    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-compare")
+    target, where = _target(out_dir, case, "-compare")
     ds = _read_data(data, case)
     prof = _read_data(profiles, case, profiles=True) if profiles is not None else None
-    n = int(grid_points or case.numerics.grid_points)
+    n = int(_grid_points(grid_points) or case.numerics.grid_points)
     holdups = list(ds.frame["m_T_star"])
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
     hd_range = _data_hd_range(hd, case, holdups)
     _warn_bases(ds, case)
     err.print(ds.describe(), highlight=False, soft_wrap=True)
+    with _writing(target, where):
+        _compare_into(case, ds, prof, n, hd_range, jobs, target, plot)
+
+
+def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
+    from .analysis.compare import compare_points, compare_profile, metrics
+    from .analysis.curves import states_at_levels
+    from .output.compare_files import write_compare
+
     thetas = ds.thetas
     results = _trace_for_data(case, thetas, hd_range, n, jobs)
     if all(r is None for r in results.values()):
         _fail(f"no computed curve could be traced at θ = {', '.join(f'{t:g}' for t in thetas)}° "
               f"(H/d {hd_range[0]:g}–{hd_range[1]:g}, N = {n}); nothing written", EXIT_NOT_CONVERGED)
+    _stage(f"compare {case.name}: comparing {len(ds.frame)} points with the traced curves")
     rows = compare_points(ds.frame, results, case.base.wall_friction_angle_deg)
     metric = metrics(rows)
 
@@ -762,8 +934,13 @@ def compare(
     if profile_results:
         for pr in profile_results:
             best = [s for s in pr["summary"] if s["best"]]
-            text = (f"best branch {best[0]['branch']}: rms relative error of u {best[0]['rms_rel_error_u']:.3g}, "
-                    f"{best[0]['fraction_within_error_u']:.0%} within error") if best else "no stable state found"
+            if not pr["states"]:
+                text = "no stable state found"
+            elif best:
+                text = (f"best branch {best[0]['branch']}: rms relative error of u "
+                        f"{best[0]['rms_rel_error_u']:.3g}, {best[0]['fraction_within_error_u']:.0%} within error")
+            else:
+                text = "none could be compared with the measured velocities"
             out.print(f"profile θ = {pr['theta_deg']:g}°, {pr['key']} = {pr['key_value']:.4g}: "
                       f"{len(pr['states'])} stable state(s); {text}", highlight=False)
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
@@ -779,8 +956,11 @@ def _trace_for_data(case, thetas, hd_range, n, jobs):
         task = bar.add_task(f"tracing {case.name} at {len(thetas)} inclination(s){_first_run_hint(progress=True)}",
                             total=len(thetas))
 
+        _stage(f"tracing {case.name} at {len(thetas)} inclination(s)")
+
         def note(th, done, total):
             bar.update(task, completed=done, description=f"traced θ = {th:g}°")
+            _stage(f"traced θ = {th:g}° ({done} of {total})")
         return curves_for(case, thetas, hd_range, n, jobs=jobs, progress=note)
 
 
@@ -823,8 +1003,7 @@ def fit(
     values, 95 % intervals from the Jacobian, the misfit before and after.
     Writes fit.json, fit-points.csv, fitted-case.toml and fit.png.
     """
-    from .analysis.fit import RESIDUALS, Fitter, overrides_for, parse_vary
-    from .output.compare_files import write_fit
+    from .analysis.fit import RESIDUALS, parse_vary
 
     case = _load(case_path, set_)
     if residual not in RESIDUALS:
@@ -833,17 +1012,30 @@ def fit(
         params = parse_vary(vary, bounds or ())
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--vary/--bounds")
-    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-fit")
+    _grid_points(grid_points)
+    target, where = _target(out_dir, case, "-fit")
     ds = _read_data(data, case)
     if len(ds.frame) <= len(params):
         _fail(f"{ds.path}: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
     hd_range = _data_hd_range(hd, case, ds.frame["m_T_star"])
     _warn_bases(ds, case)
     err.print(ds.describe(), highlight=False, soft_wrap=True)
+    with _writing(target, where):
+        _fit_into(case, ds, params, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target, plot)
+
+
+def _fit_into(case, ds, params, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target, plot):
+    from .analysis.fit import Fitter, overrides_for
+    from .output.compare_files import write_fit
+
+    def note(msg):
+        st.update(f"fit: {msg}")
+        _stage(f"fit: {msg}")
+
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
                     f"{_first_run_hint()}") as st:
         with Fitter(case, ds.frame, params, hd_range, grid_points, jobs=jobs, residual=residual,
-                    progress=lambda msg: st.update(f"fit: {msg}")) as fitter:
+                    progress=note) as fitter:
             result = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)
             start_values = [p["start"] for p in result.parameters]
             best_values = [p["best"] for p in result.parameters]

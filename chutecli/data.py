@@ -40,10 +40,13 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+
+from .errors import ChuteError
 
 #: Default relative uncertainty of m_T* and ṁ* (the paper's ±5 %, MODEL.md §9).
 DEFAULT_REL_ERROR = 0.05
@@ -51,19 +54,29 @@ DEFAULT_REL_ERROR = 0.05
 DEFAULT_REL_ERROR_VELOCITY = 0.10
 ENTRIES = ("dense", "loose")
 
+#: Limits of a measurement file (README "Limits"): larger inputs are refused before any work.  Each
+#: distinct inclination is a whole sweep (seconds to a minute), and the comparison costs ~1 ms a row.
+MAX_FILE_BYTES = 64 << 20
+MAX_ROWS = 20_000
+MAX_INCLINATIONS = 50
+
+#: A number as a measurement file may write it: no '1_6' (which Python's float() reads as 16), no
+#: 'nan'/'inf' words, no hexadecimal.
+_NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
 CURVE_COLUMNS = ("theta_deg", "m_T_star", "mdot_star", "holdup_kg_m2", "flow_rate_kg_m_s", "m_T_star_err",
                  "mdot_star_err", "holdup_kg_m2_err", "flow_rate_kg_m_s_err", "entry", "base", "depth_over_d",
                  "source")
 PROFILE_COLUMNS = ("theta_deg", "m_T_star", "mdot_star", "y_over_d", "u_over_sqrt_gd", "u_err", "entry", "source")
 
 
-class DataError(ValueError):
+class DataError(ChuteError, ValueError):
     """A bad measurement file: ``"<file>: line <n>: column <c>: <why>"`` (one line)."""
 
     def __init__(self, path, line, column, why):
         self.path, self.line, self.column, self.why = str(path), line, column, why
         where = self.path + (f": line {line}" if line else "") + (f": column {column}" if column else "")
-        super().__init__(" ".join(f"{where}: {why}".split()))
+        super().__init__(f"{where}: {why}")
 
 
 @dataclass
@@ -112,21 +125,34 @@ PROFILE_FRAME_COLUMNS = ["line", "theta_deg", "key", "key_value", "y_over_d", "u
 
 def _rows(path: Path):
     """(header, header line, [(line number, {column: text})]) of a CSV file."""
+    from .case import read_small_file
+
+    data = read_small_file(path, MAX_FILE_BYTES, lambda why: DataError(path, 0, None, why), "a CSV file")
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(path, 0, None, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, 0, None, f"cannot be read ({exc.__class__.__name__}: {exc})") from None
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(path, 0, None, f"cannot be read: not UTF-8 text ({exc.reason} at byte {exc.start})") \
+            from None
     lines = text.splitlines()
     numbered = [(k + 1, line) for k, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")]
     if not numbered:
         raise DataError(path, 1, None, "empty file: expected a CSV header line")
-    try:
-        parsed = [(n, next(csv.reader([line], skipinitialspace=True))) for n, line in numbered]
-    except csv.Error as exc:
-        raise DataError(path, 0, None, f"not a CSV file ({exc})") from None
+    if len(numbered) - 1 > MAX_ROWS:
+        raise DataError(path, 0, None, f"{len(numbered) - 1} data rows; at most {MAX_ROWS} are read (split the file)")
+    parsed = []
+    for n, line in numbered:
+        if line.count('"') % 2:
+            raise DataError(path, n, None, "unterminated quote (\")")
+        try:
+            parsed.append((n, next(csv.reader([line], skipinitialspace=True, strict=True))))
+        except csv.Error as exc:
+            raise DataError(path, n, None, f"not CSV ({exc})") from None
     head_line, header = parsed[0]
+    if len(header) == 1:
+        for sep, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
+            if sep in numbered[0][1]:
+                raise DataError(path, head_line, None, f"the header is separated by {name}; columns must be "
+                                                       f"separated by commas")
     header = [h.strip() for h in header]
     seen = set()
     for h in header:
@@ -150,10 +176,11 @@ def _number(path, n, column, text, *, positive=False, non_negative=False, option
         if optional:
             return math.nan
         raise DataError(path, n, column, "empty value")
-    try:
-        value = float(text)
-    except ValueError:
-        raise DataError(path, n, column, f"{text!r} is not a number") from None
+    if text.lower().lstrip("+-") in ("inf", "infinity", "nan"):
+        raise DataError(path, n, column, f"{text!r} is not a finite number")
+    if not _NUMBER.match(text):
+        raise DataError(path, n, column, f"{text!r} is not a number")
+    value = float(text)
     if not math.isfinite(value):
         raise DataError(path, n, column, f"{text!r} is not a finite number")
     if positive and not value > 0:
@@ -250,7 +277,15 @@ def read_curve_data(path, case) -> DataSet:
             "entry": _entry(path, n, r["entry"]) if "entry" in header else "",
             "base": r.get("base", ""), "depth_over_d": depth, "source": r.get("source", ""),
         })
+    _check_inclinations(path, out)
     return DataSet(str(path), pd.DataFrame(out, columns=FRAME_COLUMNS), used, ignored)
+
+
+def _check_inclinations(path, rows):
+    count = len({r["theta_deg"] for r in rows})
+    if count > MAX_INCLINATIONS:
+        raise DataError(path, 0, "theta_deg", f"{count} distinct inclinations; at most {MAX_INCLINATIONS} are "
+                                              f"compared in one run (each is a whole sweep): split the file")
 
 
 # ---------------------------------------------------------------------------
@@ -289,5 +324,6 @@ def read_profile_data(path) -> DataSet:
         })
     used = {"profiles identified by": key,
             "velocity uncertainty": "u_err" if "u_err" in header else f"±{DEFAULT_REL_ERROR_VELOCITY:.0%} (default)"}
+    _check_inclinations(path, out)
     return DataSet(str(path), pd.DataFrame(out, columns=PROFILE_FRAME_COLUMNS), used,
                    [h for h in header if h not in read])

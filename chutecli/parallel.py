@@ -33,14 +33,43 @@ from concurrent.futures import ProcessPoolExecutor
 PRELOAD = "chutecli.worker_preload"
 
 
+def die_with_parent() -> None:
+    """Have the kernel end this process when its parent dies (Linux; elsewhere nothing).
+
+    A ``chute sweep --jobs 2`` killed with SIGKILL cannot stop its workers
+    itself: without this the fork server and the workers ran on for minutes.
+    The fork server calls it (its parent is the ``chute`` process) and so does
+    each worker (its parent is the fork server), so the whole tree goes.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import os
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent died before the call: nobody will signal
+        os._exit(1)
+
+
+def _worker_init(kernels_on) -> None:
+    from .numerics.compiled import one_thread_per_process
+
+    die_with_parent()
+    one_thread_per_process(kernels_on)
+
+
 def process_pool(jobs: int) -> ProcessPoolExecutor:
     """A process pool of ``jobs`` workers, one thread each, with the caller's kernel setting."""
-    from .numerics.compiled import one_thread_per_process, wanted
+    from .numerics.compiled import wanted
 
     if sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([PRELOAD])
     else:
         ctx = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
-                               initializer=one_thread_per_process, initargs=(wanted(),))
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(wanted(),))

@@ -9,6 +9,17 @@ worker that finds something missing simply loads it itself.
 """
 
 import gc
+import warnings
+
+try:
+    from .parallel import die_with_parent
+
+    die_with_parent()  # the server's parent is the chute process: go when it goes, however it ends
+except Exception:  # noqa: BLE001
+    pass
+
+# Overflow warnings of trajectories the scan discards on purpose would reach the user's terminal.
+warnings.simplefilter("ignore", RuntimeWarning)
 
 try:
     import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of api._refine_root)

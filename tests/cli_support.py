@@ -31,6 +31,24 @@ def invoke(args: list):
     return result
 
 
+def listing(folder: Path) -> list[str]:
+    """The names in an output folder, less the manifest every run leaves there
+    (``.chute-manifest.json``, which must list exactly the run's files)."""
+    from chutecli.output.files import MANIFEST
+
+    folder = Path(folder)
+    names = sorted(p.name for p in folder.iterdir() if p.name != MANIFEST)
+    manifest = folder / MANIFEST
+    if manifest.exists():
+        import json
+
+        files = json.loads(manifest.read_text(encoding="utf-8"))["files"]
+        on_disk = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*")
+                         if p.is_file() and p.name != MANIFEST)
+        assert sorted(files) == on_disk, (files, on_disk)
+    return names
+
+
 def err_lines(result) -> list[str]:
     return [line for line in plain(result.stderr).strip().splitlines() if line.strip()]
 

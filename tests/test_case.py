@@ -238,7 +238,7 @@ def test_with_flow_copies_and_validates():
     assert moved.base == case.base and case.flow.theta_deg == 16.0
     with pytest.raises(CaseError, match=r"^--theta: must be in \(0, 90\), got 95$"):
         case.with_flow(theta_deg=95)
-    with pytest.raises(CaseError, match=r"^--hd: must be > 0, got 0$"):
+    with pytest.raises(CaseError, match=r"^--hd: must be in \(0, 10000\], got 0$"):
         case.with_flow(H_over_d=0)
     with pytest.raises(CaseError, match=r"^--theta: expected a number, got boolean true$"):
         case.with_flow(theta_deg=True)
@@ -319,8 +319,8 @@ ERRORS = [
     ("theta-90", {"flow.theta_deg": 90.0}, "flow.theta_deg", "must be in (0, 90), got 90.0"),
     ("theta-95", {"flow.theta_deg": 95}, "flow.theta_deg", "must be in (0, 90), got 95"),
     ("theta-nan", {"flow.theta_deg": float("nan")}, "flow.theta_deg", "expected a finite number"),
-    ("hd-zero", {"flow.H_over_d": 0}, "flow.H_over_d", "must be > 0, got 0"),
-    ("hd-negative", {"flow.H_over_d": -5.0}, "flow.H_over_d", "must be > 0, got -5.0"),
+    ("hd-zero", {"flow.H_over_d": 0}, "flow.H_over_d", "must be in (0, 10000], got 0"),
+    ("hd-negative", {"flow.H_over_d": -5.0}, "flow.H_over_d", "must be in (0, 10000], got -5.0"),
     ("d-zero", {"material.diameter_cm": 0.0}, "material.diameter_cm", "must be > 0"),
     ("d-mm-negative", {"material.diameter_mm": -1}, "material.diameter_mm", "must be > 0, got -1"),
     ("rho_p-negative", {"material.particle_density_g_cm3": -2.9}, "material.particle_density_g_cm3",
@@ -336,10 +336,10 @@ ERRORS = [
      "material.friction_coefficient_dyn_cm2", "must be >= 0"),
     ("n-zero", {"material.friction_exponent_n": 0}, "material.friction_exponent_n", "must be > 0"),
     ("g-zero", {"material.gravity_cm_s2": 0}, "material.gravity_cm_s2", "must be > 0"),
-    ("grid-too-small", {"numerics.grid_points": 2}, "numerics.grid_points", "must be >= 3, got 2"),
-    ("tolerance-zero", {"numerics.tolerance": 0.0}, "numerics.tolerance", "must be > 0"),
-    ("iterations-zero", {"numerics.max_iterations": 0}, "numerics.max_iterations", "must be >= 1"),
-    ("smoothing-negative", {"numerics.lock_smoothing": -1e-3}, "numerics.lock_smoothing", "must be >= 0"),
+    ("grid-too-small", {"numerics.grid_points": 2}, "numerics.grid_points", "must be in [3, 20001], got 2"),
+    ("tolerance-zero", {"numerics.tolerance": 0.0}, "numerics.tolerance", "must be in [1e-13, 1e-06]"),
+    ("iterations-zero", {"numerics.max_iterations": 0}, "numerics.max_iterations", "must be in [1, 10000]"),
+    ("smoothing-negative", {"numerics.lock_smoothing": -1e-3}, "numerics.lock_smoothing", "must be in [0, 0.1]"),
     ("start-unknown", {"numerics.start": "medium"}, "numerics.start",
      "must be one of 'loose', 'dense', got 'medium'"),
     ("method-unknown", {"numerics.method": "gauss-seidel"}, "numerics.method", "must be one of 'newton'"),

@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 import chutecli
-from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, plain  # noqa: F401
+from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, listing, plain  # noqa: F401
 
 
 FAST = ["--grid-points", "41", "--no-plot"]
@@ -90,7 +90,7 @@ def test_default_run_writes_the_three_files_into_chute_out(default_run):
     assert result.exit_code == 0, result.stderr
     assert plain(result.stderr).strip() == ""
     assert target.is_dir()
-    assert sorted(p.name for p in target.iterdir()) == ["profile.csv", "profile.png", "summary.json"]
+    assert listing(target) == ["profile.csv", "profile.png", "summary.json"]
     # No staging folders left behind next to the target or in the working directory.
     assert [p.name for p in (cwd / "chute-out").iterdir()] == ["jnj1990-smooth"]
     assert [p.name for p in cwd.iterdir()] == ["chute-out"]
@@ -228,7 +228,7 @@ def test_rough_case_with_theta_and_depth_options(tmp_path):
     out = tmp_path / "rough"
     result = invoke(["solve", ROUGH, "--theta", "19", "--hd", "10", "--out", out, *FAST])
     assert result.exit_code == 0, result.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["profile.csv", "summary.json"]  # --no-plot
+    assert listing(out) == ["profile.csv", "summary.json"]  # --no-plot
     s = summary_of(out)
     assert s["case"] == "jnj1990-rough"
     assert s["theta_deg"] == 19.0 and s["H_over_d"] == 10.0
@@ -311,8 +311,8 @@ FILE_ERRORS = [
      "close_packing"),
     ("theta-90", "theta_deg = 16", "theta_deg = 90.0", "flow.theta_deg", "(0, 90)"),
     ("theta-0", "theta_deg = 16", "theta_deg = 0", "flow.theta_deg", "(0, 90)"),
-    ("depth-zero", "H_over_d = 20", "H_over_d = 0", "flow.H_over_d", "> 0"),
-    ("depth-negative", "H_over_d = 20", "H_over_d = -5.0", "flow.H_over_d", "> 0"),
+    ("depth-zero", "H_over_d = 20", "H_over_d = 0", "flow.H_over_d", "in (0, 10000]"),
+    ("depth-negative", "H_over_d = 20", "H_over_d = -5.0", "flow.H_over_d", "in (0, 10000]"),
     ("unknown-base-preset", 'preset = "smooth-aluminium"', 'preset = "polished-steel"', "base.preset",
      "'160-grit', 'smooth-aluminium'"),
     ("unknown-material-preset", 'preset = "jnj1990-glass-beads"', 'preset = "sand"', "material.preset",
@@ -336,7 +336,7 @@ SET_ERRORS = [
     ("nu0-below-nu_min", "material.close_packing=0.45", "material.close_packing", "friction_onset"),
     ("theta-90", "flow.theta_deg=90", "flow.theta_deg", "(0, 90)"),
     ("theta-negative", "flow.theta_deg=-3", "flow.theta_deg", "(0, 90)"),
-    ("depth-zero", "flow.H_over_d=0", "flow.H_over_d", "> 0"),
+    ("depth-zero", "flow.H_over_d=0", "flow.H_over_d", "in (0, 10000]"),
     ("unknown-base-preset", "base.preset=rough", "base.preset", "'160-grit', 'smooth-aluminium'"),
     ("unknown-material-preset", "material.preset=sand", "material.preset", "'jnj1990-glass-beads'"),
     ("unknown-start", "numerics.start=sideways", "numerics.start", "'loose', 'dense'"),
@@ -349,8 +349,8 @@ OPTION_ERRORS = [
     ("theta-95", ["--theta", "95"], "--theta", "(0, 90)"),
     ("theta-0", ["--theta", "0"], "--theta", "(0, 90)"),
     ("theta-nan", ["--theta", "nan"], "--theta", "finite"),
-    ("hd-negative", ["--hd", "-1"], "--hd", "> 0"),
-    ("hd-zero", ["--hd", "0"], "--hd", "> 0"),
+    ("hd-negative", ["--hd", "-1"], "--hd", "in (0, 10000]"),
+    ("hd-zero", ["--hd", "0"], "--hd", "in (0, 10000]"),
     ("hd-inf", ["--hd", "inf"], "--hd", "finite"),
 ]
 

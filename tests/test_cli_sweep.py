@@ -20,7 +20,8 @@ import pandas as pd
 import pytest
 
 import chutecli.sweep
-from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, plain  # noqa: F401
+from chutecli.output.files import MANIFEST
+from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, listing, plain  # noqa: F401
 
 
 N41 = ["-n", "41"]
@@ -81,8 +82,8 @@ def mtimes(folder: Path) -> dict[str, int]:
 
 
 def hidden_files(folder: Path) -> list[Path]:
-    """Staging leftovers: anything whose name starts with a dot."""
-    return [p for p in folder.rglob(".*")]
+    """Staging leftovers: anything whose name starts with a dot, but the manifest of a finished run."""
+    return [p for p in folder.rglob(".*") if p.name != MANIFEST]
 
 
 def counting(monkeypatch, fail_for=()):
@@ -153,8 +154,7 @@ def basic_summary(basic):
 def test_basic_sweep_writes_every_file(basic):
     result, tmp, out = basic
     assert result.exit_code == 0, result.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["curves.csv", "curves.png", "inclinations", "jumps.csv",
-                                                     "sweep.json"]
+    assert listing(out) == ["curves.csv", "curves.png", "inclinations", "jumps.csv", "sweep.json"]
     assert sorted(p.name for p in (out / "inclinations").iterdir()) == ["theta-15", "theta-16"]
     for th in ("15", "16"):
         folder = out / "inclinations" / f"theta-{th}"
@@ -322,7 +322,7 @@ def test_sweep_section_of_the_case_alone(tmp_path, monkeypatch):
     out = tmp_path / "chute-out" / "one-angle-sweep"  # the default output folder
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case.toml", "chute-out"]
     assert [p.name for p in (tmp_path / "chute-out").iterdir()] == ["one-angle-sweep"]
-    assert sorted(p.name for p in out.iterdir()) == ["curves.csv", "inclinations", "jumps.csv", "sweep.json"]
+    assert listing(out) == ["curves.csv", "inclinations", "jumps.csv", "sweep.json"]
     df = pd.read_csv(out / "curves.csv")
     assert list(df["theta_deg"].unique()) == [16.0]
     assert df["H_over_d"].min() == pytest.approx(5.0, rel=1e-6)
@@ -551,7 +551,7 @@ def test_solve_all_rough_19(tmp_path):
     np.testing.assert_allclose(df["H_over_d"], 10.0, rtol=1e-9)
     np.testing.assert_allclose(df["m_T_star"], 10.0 * df["nu_mean"], rtol=1e-8)
     assert set(df["stable"].map(str).str.lower()) <= {"true", "false"}
-    assert sorted(p.name for p in out.iterdir()) == [
+    assert listing(out) == [
         "profile-1.csv", "profile-2.csv", "profile-3.csv", "solutions.csv", "summary.json"]  # --no-plot
     for k, row in enumerate(df.itertuples(), start=1):
         prof = pd.read_csv(out / f"profile-{k}.csv")

@@ -77,6 +77,32 @@ def wanted() -> bool:
     return _state["on"]
 
 
+#: The kernels a solve or a sweep compiles first (numba's cache index files name them).
+_CACHED_KERNELS = ("box.box-", "scan.", "newton.newton_box-", "band.factor-")
+
+
+def cached() -> bool:
+    """Whether numba's disk cache seems to hold the main kernels (so that no long compile is ahead).
+
+    Looks for numba's index files (``*.nbi``) beside the sources and in
+    ``NUMBA_CACHE_DIR``; it cannot see a cache numba keeps elsewhere (for a
+    read-only install), and then says False.  Used only to word a status
+    line, never to decide anything.
+    """
+    import glob
+    import sys
+
+    tag = f"py{sys.version_info[0]}{sys.version_info[1]}"
+    folders = [os.path.join(os.path.dirname(__file__), "__pycache__")]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        folders.append(os.environ["NUMBA_CACHE_DIR"])
+    for folder in folders:
+        names = {os.path.basename(f) for f in glob.glob(os.path.join(folder, "**", f"*.{tag}.nbi"), recursive=True)}
+        if all(any(n.startswith(k) for n in names) for k in _CACHED_KERNELS):
+            return True
+    return False
+
+
 def set_enabled(on: bool) -> bool:
     """Switch the kernels on or off (tests compare both paths); returns the old setting."""
     old = _state["on"]
