@@ -10,9 +10,11 @@ MODEL.md.  The Python API:
 
 __version__ = "0.1.0"
 
-from .api import SolverError, find_solutions, solve  # noqa: E402
-from .case import CaseError, default_case, load_case  # noqa: E402
+from .api import find_solutions, solve  # noqa: E402
+from .case import default_case, load_case  # noqa: E402
+from .errors import (ArgumentError, ArgumentTypeError, CaseError, ChuteError, DataError, OutputError,  # noqa: E402
+                     SolverError)
 from .solution import Solution  # noqa: E402
 
-__all__ = ["solve", "find_solutions", "Solution", "SolverError", "load_case", "default_case", "CaseError",
-           "__version__"]
+__all__ = ["solve", "find_solutions", "Solution", "load_case", "default_case", "ChuteError", "CaseError",
+           "DataError", "SolverError", "ArgumentError", "ArgumentTypeError", "OutputError", "__version__"]

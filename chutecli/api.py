@@ -24,6 +24,58 @@ from .solution import Solution, solution_from_state
 SCAN_DEFAULTS = {"lnT_range": shooting.LN_T_TOP_RANGE, "n_scan": 145, "n_steps": 400}
 
 
+def checked_arguments(function: str, case, *, theta_deg=None, H_over_d=None, grid_points=None, start=None,
+                      scan=None, initial=None):
+    """Validate the arguments of a public API function before any work; returns the case with the flow set.
+
+    Errors name the function and the Python argument
+    (``"solve: grid_points: expected an integer, got float 41.7"``), are
+    :class:`~chutecli.errors.ArgumentError` (a ``ValueError``) or
+    :class:`~chutecli.errors.ArgumentTypeError` (a ``TypeError``), or a
+    :class:`~chutecli.errors.CaseError` for an invalid case.
+    """
+    import numbers
+
+    from .case import GRID_POINTS_RANGE, START_STRATEGIES, validate_case
+    from .errors import ArgumentError, ArgumentTypeError
+
+    case = validate_case(case, f"{function}: case")
+    case = case.with_flow(theta_deg=theta_deg, H_over_d=H_over_d,
+                          names=(f"{function}: theta_deg", f"{function}: H_over_d"))
+    if grid_points is not None:
+        if isinstance(grid_points, bool) or not isinstance(grid_points, numbers.Integral):
+            raise ArgumentTypeError(f"{function}: grid_points: expected an integer or None, got "
+                                    f"{type(grid_points).__name__} {grid_points!r}")
+        lo, hi = GRID_POINTS_RANGE
+        if not lo <= grid_points <= hi:
+            raise ArgumentError(f"{function}: grid_points: must be in [{lo}, {hi}], got {grid_points}")
+    if start is not None and start not in START_STRATEGIES:
+        raise ArgumentError(f"{function}: start: must be one of {', '.join(map(repr, START_STRATEGIES))} or None, "
+                            f"got {start!r}")
+    if scan is not None:
+        if not isinstance(scan, dict):
+            raise ArgumentTypeError(f"{function}: scan: expected a dict, got {type(scan).__name__}")
+        unknown = sorted(set(scan) - set(SCAN_DEFAULTS), key=str)
+        if unknown:
+            raise ArgumentError(f"{function}: scan: unknown key(s) {', '.join(map(repr, unknown))} "
+                                f"(valid: {', '.join(SCAN_DEFAULTS)})")
+        for key in ("n_scan", "n_steps"):
+            v = scan.get(key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 2 <= v <= 100_000):
+                raise ArgumentError(f"{function}: scan: {key}: expected an integer in [2, 100000], got {v!r}")
+        r = scan.get("lnT_range")
+        if r is not None:
+            try:
+                a, b = (float(v) for v in r)
+            except (TypeError, ValueError):
+                raise ArgumentError(f"{function}: scan: lnT_range: expected (low, high), got {r!r}") from None
+            if not (np.isfinite(a) and np.isfinite(b) and a < b):
+                raise ArgumentError(f"{function}: scan: lnT_range: expected finite low < high, got {r!r}")
+    if initial is not None and not isinstance(initial, Solution):
+        raise ArgumentTypeError(f"{function}: initial: expected a Solution or None, got {type(initial).__name__}")
+    return case
+
+
 def no_steady_state_hint(prm: FlowParameters) -> str:
     """Why no steady state may exist at this inclination, or "" (for a "no solution" message).
 
@@ -41,6 +93,20 @@ def no_steady_state_hint(prm: FlowParameters) -> str:
         return (f"θ = {theta:g}° is steep: tan θ = {prm.B:.3g} exceeds sin φ = {prm.sin_phi:.3g}, so friction "
                 f"cannot lock any part of the layer, and the layer may accelerate without reaching a steady state")
     return ""
+
+
+def _stall_hint(residual, case, n_points) -> str:
+    """A note for a failed Newton solve whose residual stopped just above the tolerance.
+
+    The scaled residual cannot fall below round-off, about N × 2e-15 on N
+    points (4e-11 at N = 20001): a tolerance near that floor is the reason,
+    not the flow.
+    """
+    tol = case.numerics.tolerance
+    if not (np.isfinite(residual) and tol < residual < 1000.0 * tol):
+        return ""
+    return (f" (within 1000× of numerics.tolerance = {tol:g}: at N = {n_points} the residual's round-off floor "
+            f"is about {n_points * 2e-15:.1g}; raise numerics.tolerance or use fewer grid points)")
 
 
 def _describe(prm: FlowParameters) -> str:
@@ -268,7 +334,8 @@ def find_solutions(case, *, theta_deg=None, H_over_d=None, grid_points=None, sca
     the grid converges each one.  Two solutions closer together in ln T*(1)
     than the scan spacing can be missed: the sweep traces them by continuation.
     """
-    case = case.with_flow(theta_deg=theta_deg, H_over_d=H_over_d)
+    case = checked_arguments("find_solutions", case, theta_deg=theta_deg, H_over_d=H_over_d,
+                             grid_points=grid_points, scan=scan)
     prm = case.flow_parameters()
     problem = _problem(case, prm, grid_points)
     solutions, _ = _converge_seeds(case, problem, prm, {**SCAN_DEFAULTS, **(scan or {})})
@@ -306,10 +373,11 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         When no solution converged; the message gives the residual, the
         iteration count and the parameters.
     """
-    case = case.with_flow(theta_deg=theta_deg, H_over_d=H_over_d)
+    case = checked_arguments("solve", case, theta_deg=theta_deg, H_over_d=H_over_d, grid_points=grid_points,
+                             start=start, scan=scan, initial=initial)
     prm = case.flow_parameters()
     problem = _problem(case, prm, grid_points)
-    start = start or case.numerics.start
+    start = case.numerics.start if start is None else start
     if initial is not None:
         if prm.free_surface == "asymptotic":
             n_uniform = int(grid_points or case.numerics.grid_points)
@@ -319,7 +387,8 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         if not result.converged:
             raise SolverError(
                 f"Newton did not converge from the warm start ({result.message}): residual "
-                f"{result.residual_norm:.3e} after {result.iterations} iterations; {_describe(prm)}",
+                f"{result.residual_norm:.3e} after {result.iterations} iterations"
+                f"{_stall_hint(result.residual_norm, case, problem.grid.n_points)}; {_describe(prm)}",
                 residual_norm=result.residual_norm, iterations=result.iterations, parameters=prm)
         return solution_from_state(
             result.x, problem.grid, prm, case_name=case.name, start="warm", converged=True,
@@ -338,7 +407,8 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
                 f"{tuple(scan_options['lnT_range'])} bracketed no root{hint}; {_describe(prm)}", parameters=prm)
         raise SolverError(
             f"Newton did not converge ({failure.message}): residual {failure.residual_norm:.3e} "
-            f"after {failure.iterations} iterations; {_describe(prm)}",
+            f"after {failure.iterations} iterations"
+            f"{_stall_hint(failure.residual_norm, case, problem.grid.n_points)}; {_describe(prm)}",
             residual_norm=failure.residual_norm, iterations=failure.iterations, parameters=prm)
     if start == "loose":
         chosen = min(solutions, key=lambda s: s.nu_mean)

@@ -376,7 +376,8 @@ class Case:
         )
 
     def with_flow(
-        self, theta_deg: float | None = None, H_over_d: float | None = None
+        self, theta_deg: float | None = None, H_over_d: float | None = None,
+        names: tuple[str, str] = ("--theta", "--hd"),
     ) -> "Case":
         """A copy with another inclination and/or depth, validated as in a file.
 
@@ -390,18 +391,19 @@ class Case:
         Raises
         ------
         CaseError
-            Messages name the command-line options, ``--theta`` and ``--hd``,
-            since that is where these values come from.
+            Messages name ``names``: by default the command-line options
+            ``--theta`` and ``--hd``, since that is where these values usually
+            come from; the Python API names its arguments.
         """
         keys = _SECTIONS["flow"].keys
         flow = self.flow
         if theta_deg is not None:
             flow = dataclasses.replace(
-                flow, theta_deg=_validated(keys["theta_deg"], theta_deg, "--theta")
+                flow, theta_deg=_validated(keys["theta_deg"], theta_deg, names[0])
             )
         if H_over_d is not None:
             flow = dataclasses.replace(
-                flow, H_over_d=_validated(keys["H_over_d"], H_over_d, "--hd")
+                flow, H_over_d=_validated(keys["H_over_d"], H_over_d, names[1])
             )
         return self if flow is self.flow else dataclasses.replace(self, flow=flow)
 
@@ -951,6 +953,46 @@ def read_small_file(p: Path, limit: int, error: Callable[[str], Exception], what
     if len(data) > limit:
         raise error(f"too large for {what} (at most {limit} bytes)")
     return data
+
+
+#: Hashes of cases already found valid by :func:`validate_case` (a case is frozen, so its hash is its value).
+_VALID: set[int] = set()
+
+
+def validate_case(case: Any, where: str = "case") -> Case:
+    """``case`` itself if it is a valid :class:`Case`; raises otherwise.
+
+    A case built with :func:`dataclasses.replace` (``restitution=5.0``) skips
+    the checks of a file: this runs them again on its values, with the same
+    messages (``"<where>: material.restitution: must be in (0, 1], got 5.0"``).
+
+    Raises
+    ------
+    ArgumentTypeError
+        ``case`` is not a Case (e.g. a path: use :func:`load_case`).
+    CaseError
+        A value of the case is invalid.
+    """
+    from .errors import ArgumentTypeError
+
+    if not isinstance(case, Case):
+        hint = " (read a case file with chutecli.load_case(path))" if isinstance(case, (str, Path)) else ""
+        raise ArgumentTypeError(f"{where}: expected a chutecli Case, got {type(case).__name__}{hint}")
+    try:
+        key = hash(case)
+    except TypeError:  # a field replaced by an unhashable value (a list)
+        key = None
+    if key is not None and key in _VALID:
+        return case
+    rebuilt = _build_case(case.to_dict(), _Locator(where), default_name=case.name)
+    if rebuilt.to_dict() != case.to_dict():
+        raise CaseError(f"{where}: its values do not survive validation unchanged (set them with "
+                        f"case.replace or apply_overrides, not dataclasses.replace)")
+    if key is not None:
+        if len(_VALID) > 10_000:
+            _VALID.clear()
+        _VALID.add(key)
+    return case
 
 
 def load_case(path: str | Path) -> Case:

@@ -879,9 +879,9 @@ def compare(
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
     hd_range = _data_hd_range(hd, case, holdups)
-    _warn_bases(ds, case)
-    err.print(ds.describe(), highlight=False, soft_wrap=True)
     with _writing(target, where):
+        _warn_bases(ds, case)
+        err.print(ds.describe(), highlight=False, soft_wrap=True)
         _compare_into(case, ds, prof, n, hd_range, jobs, target, plot)
 
 
@@ -1018,9 +1018,9 @@ def fit(
     if len(ds.frame) <= len(params):
         _fail(f"{ds.path}: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
     hd_range = _data_hd_range(hd, case, ds.frame["m_T_star"])
-    _warn_bases(ds, case)
-    err.print(ds.describe(), highlight=False, soft_wrap=True)
     with _writing(target, where):
+        _warn_bases(ds, case)
+        err.print(ds.describe(), highlight=False, soft_wrap=True)
         _fit_into(case, ds, params, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target, plot)
 
 

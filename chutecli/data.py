@@ -46,7 +46,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .errors import ChuteError
+from .errors import DataError
 
 #: Default relative uncertainty of m_T* and ṁ* (the paper's ±5 %, MODEL.md §9).
 DEFAULT_REL_ERROR = 0.05
@@ -68,15 +68,6 @@ CURVE_COLUMNS = ("theta_deg", "m_T_star", "mdot_star", "holdup_kg_m2", "flow_rat
                  "mdot_star_err", "holdup_kg_m2_err", "flow_rate_kg_m_s_err", "entry", "base", "depth_over_d",
                  "source")
 PROFILE_COLUMNS = ("theta_deg", "m_T_star", "mdot_star", "y_over_d", "u_over_sqrt_gd", "u_err", "entry", "source")
-
-
-class DataError(ChuteError, ValueError):
-    """A bad measurement file: ``"<file>: line <n>: column <c>: <why>"`` (one line)."""
-
-    def __init__(self, path, line, column, why):
-        self.path, self.line, self.column, self.why = str(path), line, column, why
-        where = self.path + (f": line {line}" if line else "") + (f": column {column}" if column else "")
-        super().__init__(f"{where}: {why}")
 
 
 @dataclass

@@ -5,7 +5,7 @@ the command-line option, or the Python argument.
 
 - :class:`ChuteError` — the base of all of them.
 - :class:`CaseError` — an invalid case file, ``--set`` override or case value (also a ``ValueError``).
-- :class:`DataError` — a bad measurement file (also a ``ValueError``; defined in :mod:`chutecli.data`).
+- :class:`DataError` — a bad measurement file (also a ``ValueError``).
 - :class:`ArgumentError` — a bad argument of a Python API function (also a ``ValueError``).
 - :class:`ArgumentTypeError` — an argument of the wrong type (also a ``TypeError``).
 - :class:`OutputError` — an output folder that cannot be written, or one another run is writing.
@@ -34,6 +34,15 @@ class CaseError(ChuteError, ValueError):
 
     The message is a single line ``"<source>: <section.key>: <what was wrong>"``.
     """
+
+
+class DataError(ChuteError, ValueError):
+    """A bad measurement file: ``"<file>: line <n>: column <c>: <why>"`` (one line)."""
+
+    def __init__(self, path, line, column, why):
+        self.path, self.line, self.column, self.why = str(path), line, column, why
+        where = self.path + (f": line {line}" if line else "") + (f": column {column}" if column else "")
+        super().__init__(f"{where}: {why}")
 
 
 class ArgumentError(ChuteError, ValueError):

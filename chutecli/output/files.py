@@ -209,6 +209,8 @@ class OutputFolder:
             return set()
 
     def _commit(self):
+        if not self.written:  # a run that wrote nothing replaces nothing
+            return
         for rel in sorted(self._previous() - self.written):
             path = self.root / rel
             if ".." in Path(rel).parts or Path(rel).is_absolute():
