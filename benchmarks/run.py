@@ -61,7 +61,7 @@ from chutecli.numerics import shooting  # noqa: E402
 from chutecli.numerics.continuation import Continuation  # noqa: E402
 from chutecli.numerics.family import ChuteFamily  # noqa: E402
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, state_from_profiles  # noqa: E402
-from chutecli.sweep import TRACE_DEFAULTS, trace_inclination  # noqa: E402
+from chutecli.tracing import TRACE_DEFAULTS, trace_inclination  # noqa: E402
 
 #: The issue's targets.
 TARGETS = {
@@ -78,7 +78,7 @@ N_PAPER = 81             # the paper's grid
 SECTION1_CASES = [("smooth", "jnj1990-smooth.toml", 16.0, h) for h in (5.0, 10.0, 20.0)] + \
                  [("rough", "jnj1990-rough.toml", 19.0, h) for h in (5.0, 10.0, 20.0)]
 SCALING_N = (81, 161, 321, 641, 1281)
-WARM_DS = 0.05           # arclength step of a typical trace (sweep.TRACE_DEFAULTS["ds"])
+WARM_DS = 0.05           # arclength step of a typical trace (tracing.TRACE_DEFAULTS["ds"])
 
 
 # ---------------------------------------------------------------------------

@@ -11,10 +11,15 @@ MODEL.md.  The Python API:
 __version__ = "0.1.0"
 
 from .api import find_solutions, solve  # noqa: E402
-from .case import default_case, load_case  # noqa: E402
+from .case import default_case, load_case, presets  # noqa: E402
 from .errors import (ArgumentError, ArgumentTypeError, CaseError, ChuteError, DataError, OutputError,  # noqa: E402
                      SolverError)
 from .solution import Solution  # noqa: E402
+from .workflows import (CompareResult, FitResult, ProfilesResult, StatesResult, SweepResult, compare, fit,  # noqa: E402
+                        profiles, states, sweep)
 
-__all__ = ["solve", "find_solutions", "Solution", "load_case", "default_case", "ChuteError", "CaseError",
-           "DataError", "SolverError", "ArgumentError", "ArgumentTypeError", "OutputError", "__version__"]
+__all__ = ["solve", "find_solutions", "states", "sweep", "profiles", "compare", "fit",
+           "Solution", "StatesResult", "SweepResult", "ProfilesResult", "CompareResult", "FitResult",
+           "load_case", "default_case", "presets",
+           "ChuteError", "CaseError", "DataError", "SolverError", "ArgumentError", "ArgumentTypeError", "OutputError",
+           "__version__"]

@@ -433,8 +433,8 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     coarse solve uses the case's Newton options (tolerance, lock smoothing).
     ``grid_points``: the n the solve was given (default: the case's).
     ``traced``: ``sol`` is a state found on a traced curve
-    (:func:`chutecli.sweep.states_at_depth`, ``states_at_feed``), whose grid is
-    the trace's (:func:`chutecli.sweep.trace_grid`), not the solve's.
+    (:func:`chutecli.tracing.states_at_depth`, ``states_at_feed``), whose grid is
+    the trace's (:func:`chutecli.tracing.trace_grid`), not the solve's.
     Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`; where
     none can be made (a Picard solution, whose scheme the coarse Newton solve
     does not discretise; too few points; no coarse solution) it says why.
@@ -450,7 +450,7 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     prm = sol.parameters
     ratio = (n - 1) / (n_c - 1)
     if traced:
-        from .sweep import trace_grid  # sweep imports this module
+        from .tracing import trace_grid  # tracing imports this module
 
         coarse = trace_grid(case, n_c, ratio)
     elif prm.free_surface == "asymptotic":

@@ -56,6 +56,8 @@ __all__ = [
     "dump_case_toml",
     "load_case",
     "parse_theta_values",
+    "presets",
+    "validate_case",
 ]
 
 # ---------------------------------------------------------------------------
@@ -406,6 +408,31 @@ class Case:
                 flow, H_over_d=_validated(keys["H_over_d"], H_over_d, names[1])
             )
         return self if flow is self.flow else dataclasses.replace(self, flow=flow)
+
+    def replace(self, **assignments: Any) -> "Case":
+        """A copy with some keys changed, validated exactly as ``--set`` is.
+
+        Keys are ``"section.key"`` (pass them with ``**{...}``) or the
+        top-level ``name``/``description``; values are Python values::
+
+            case.replace(**{"base.specularity": 0.3, "model.f4": True})
+
+        Raises
+        ------
+        CaseError
+            ``"replace base.specularity: must be in [0, 1], got 2"``.
+        """
+        from .errors import ArgumentTypeError
+
+        texts = []
+        for key, value in assignments.items():
+            try:
+                literal = tomli_w.dumps({"v": value}).partition("=")[2].strip()
+            except (TypeError, ValueError):
+                raise ArgumentTypeError(f"replace {key}: a value a case file could hold is needed, got "
+                                        f"{type(value).__name__}") from None
+            texts.append(f"{key}={literal}")
+        return apply_overrides(self, texts, source="replace")
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved case in the TOML schema (CGS keys), ready for TOML/JSON.
@@ -1045,6 +1072,23 @@ _DEFAULT_CASE_DATA: dict[str, Any] = {
     "flow": {"theta_deg": 16.0, "H_over_d": 20.0},
     "sweep": {"theta_deg": "15:18:0.5", "H_over_d_min": 1.0, "H_over_d_max": 60.0},
 }
+
+
+#: Where the presets' values come from.
+PRESET_SOURCE = ("P. C. Johnson, P. Nott & R. Jackson, J. Fluid Mech. 210 (1990) 501-535, table 2 "
+                 "(glass beads; smooth aluminium and 160-grit sandpaper bases)")
+
+
+def presets() -> dict[str, dict[str, dict[str, Any]]]:
+    """The bundled presets: ``{"material": {name: values}, "base": {name: values}}``.
+
+    Each entry's values are in the case file's keys and units (CGS), with a
+    ``source`` naming where they come from.
+    """
+    return {
+        "material": {name: {**values, "source": PRESET_SOURCE} for name, values in MATERIAL_PRESETS.items()},
+        "base": {name: {**values, "source": PRESET_SOURCE} for name, values in BASE_PRESETS.items()},
+    }
 
 
 def default_case() -> Case:

@@ -258,8 +258,7 @@ def solve(
     solution comes with an estimate of its grid error (Richardson against
     half the points), with a warning above 1 %.
     """
-    from .output.files import staged_directory, to_json, write_atomic
-    from .output.tables import profile_frame, summary_dict
+    from .output.solve_files import write_solution
 
     if method is not None and method not in SOLVER_METHODS:
         _bad("--method", f"must be one of {', '.join(SOLVER_METHODS)}; got {method!r}")
@@ -286,13 +285,7 @@ def solve(
                 _fail(str(exc))
 
         accuracy = discretisation_error(case, sol, grid_points)
-        with staged_directory(target) as stage:
-            profile_frame(sol).to_csv(stage / "profile.csv", index=False, float_format="%.10g")
-            write_atomic(stage / "summary.json", to_json(summary_dict(sol, case, accuracy)))
-            if plot and case.output.plot:
-                from .output.figures import plot_profile
-
-                plot_profile(sol, stage / "profile.png", title=case.name)
+        write_solution(target, sol, case, accuracy, plot=plot and case.output.plot)
 
     _print_solution(case, sol, target, wrote_plot=plot and case.output.plot, accuracy=accuracy)
 
@@ -307,41 +300,19 @@ def _override(case, option: str, assignment: str):
 
 def _solve_many(case, target: Path, grid_points, plot, mdot):
     """chute solve --all / --mdot: every state at this H/d, or with this feed."""
-    from .output.files import staged_directory, to_json, write_atomic
-    from .output.tables import profile_frame, summary_dict, states_frame
-    from .sweep import states_at_depth, states_at_feed
+    from .workflows import states as every_state
 
     what = f"ṁ* = {mdot:g}" if mdot is not None else f"H/d = {case.flow.H_over_d:g}"
     hint = _first_run_hint()
     with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …"
                     f"{hint}") as st:
-        note = lambda msg: st.update(msg + hint)  # noqa: E731
-        if mdot is not None:
-            states = states_at_feed(case, case.flow.theta_deg, mdot, grid_points=grid_points, progress=note)
-        else:
-            states = states_at_depth(case, case.flow.theta_deg, case.flow.H_over_d, grid_points=grid_points,
-                                     progress=note)
-    if not states:
-        _fail(f"no steady solution with {what} at θ = {case.flow.theta_deg:g}° was found on the traced curves "
-              f"(H/d range {case.sweep.H_over_d_min:g}–{case.sweep.H_over_d_max:g})", EXIT_NOT_CONVERGED)
-    frame = states_frame(states)
-    accuracy = [discretisation_error(case, s.solution, grid_points, traced=True) for s in states]
-    with staged_directory(target) as stage:
-        frame.to_csv(stage / "solutions.csv", index=False, float_format="%.10g")
-        for k, state in enumerate(states, start=1):
-            profile_frame(state.solution).to_csv(stage / f"profile-{k}.csv", index=False, float_format="%.10g")
-            if plot:
-                from .output.figures import plot_profile
-
-                plot_profile(state.solution, stage / f"profile-{k}.png",
-                             title=f"{case.name} #{k} (branch {state.branch}, "
-                                   f"{'stable' if state.stable else 'unstable'})")
-        write_atomic(stage / "summary.json", to_json({
-            "case": case.name, "theta_deg": case.flow.theta_deg,
-            "selected_by": {"mdot_star": mdot} if mdot is not None else {"H_over_d": case.flow.H_over_d},
-            "solutions": [{**summary_dict(s.solution, case, a), "branch": s.branch, "curve": s.curve,
-                           "stable": s.stable} for s, a in zip(states, accuracy)],
-        }))
+        try:
+            result = every_state(case, flow_rate=mdot, grid_points=grid_points,
+                                 progress=lambda msg: st.update(msg + hint))
+        except SolverError as exc:
+            _fail(str(exc), EXIT_NOT_CONVERGED)
+    states, accuracy, frame = result.states, result.accuracy, result.table
+    result.to_files(target, plot=plot)
     # The quantity that selects the states is the same in every row: it is in the title, not a
     # column, so that the table fits 80 columns without rich cutting its numbers.
     fixed = "ṁ*" if mdot is not None else "H/d"
@@ -537,38 +508,45 @@ def sweep(
 
     with _writing(target, where) as folder:
         results = _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume)
-        if not any(r.curves for r in results):
-            _fail(_no_curve_message(case, results, hd_range, n), EXIT_NOT_CONVERGED)
-        write_combined(case, results, target, hd_range, n, plot=plot and case.output.plot)
-        _print_sweep(case, results, target, plot and case.output.plot)
+        if not any(r.curves for r in results.inclinations):
+            _fail(_no_curve_message(case, results.inclinations, hd_range, n), EXIT_NOT_CONVERGED)
+        write_combined(case, list(results.inclinations), target, hd_range, n, plot=plot and case.output.plot)
+        _print_sweep(case, results.inclinations, target, plot and case.output.plot)
         if other is not None:
             _compare_free_surface(folder, case, other, results, thetas, hd_range, n, overshoot, jobs, target,
                                   resume, plot)
 
 
 def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume):
-    """Every inclination of a sweep: those finished earlier (--resume) and the rest, traced now."""
-    from .output.sweep_files import fingerprint, inclination_folder, load_inclination, write_inclination
+    """Every inclination of a sweep, written to inclinations/ as each finishes (for --resume)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    results, todo = [], []
-    for th in thetas:
-        fp = fingerprint(case, th, hd_range, n, overshoot)
-        done = load_inclination(target, th, fp) if resume else None
-        if done is not None:
-            folder.keep(inclination_folder(target, th))
-            results.append(done)
-        else:
-            todo.append((th, fp))
-    if resume and results:
-        err.print(f"resuming: {len(results)} of {len(thetas)} inclinations already finished in {target}",
-                  highlight=False)
+    from .output.sweep_files import inclination_folder
+    from .workflows import sweep as sweep_cases
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    first_run = _first_run_hint(progress=True)
     try:
-        results += _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write_inclination)
+        with Progress(*columns, console=err, transient=False) as bar:
+            task = bar.add_task(f"sweep {case.name}: starting{first_run}", total=len(thetas))
+
+            def note(msg):
+                done = getattr(msg, "done", None)
+                if done is not None:
+                    bar.update(task, total=msg.total, completed=done)
+                    _stage(str(msg))
+                bar.update(task, description=str(msg) + ("" if bar.tasks[0].completed else first_run))
+                if msg.startswith("resuming"):
+                    err.print(str(msg), highlight=False)
+            result = sweep_cases(case, thetas, hd_range, n, jobs=jobs, overshoot=overshoot, progress=note,
+                                 checkpoint=target, resume=resume)
     except KeyboardInterrupt:
         err.print(f"interrupted: finished inclinations are kept in {target}/inclinations; rerun with --resume",
                   highlight=False)
         raise typer.Exit(EXIT_INTERRUPTED)
-    return results
+    for th in result.theta_deg:
+        folder.keep(inclination_folder(target, th))  # those reused by --resume are this run's too
+    return result
 
 
 def _no_curve_message(case, results, hd_range, n) -> str:
@@ -603,59 +581,16 @@ def _compare_free_surface(folder, case, other, first, thetas, hd_range, n, overs
     from .output.sweep_files import write_combined
 
     sub = target / f"compare-{other.model.free_surface}"
-    done = _sweep_into(folder, other, thetas, hd_range, n, overshoot, jobs, sub, resume)
-    write_combined(other, done, sub, hd_range, n, plot=False)
+    done = _sweep_into(folder, other, thetas, hd_range, n, overshoot, jobs, sub, resume).inclinations
+    write_combined(other, list(done), sub, hd_range, n, plot=False)
     if plot and case.output.plot:
-        fig = compare_curves_figure(first, done,
+        fig = compare_curves_figure(list(first.inclinations), list(done),
                                     (f"free surface: {case.model.free_surface}",
                                      f"free surface: {other.model.free_surface}"),
                                     title=f"{case.name}: free-surface conditions compared")
         with staged_directory(target) as stage:
             save_figure(fig, stage / "curves-compare.png")
     out.print(f"wrote {sub}/ and {target}/curves-compare.png", highlight=False)
-
-
-def _run_inclinations(case, todo, hd_range, n, overshoot, jobs, target, write):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from .sweep import sweep_inclination
-
-    finished = []
-    if not todo:
-        return finished
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    first_run = _first_run_hint(progress=True)
-    with Progress(*columns, console=err, transient=False) as bar:
-        task = bar.add_task(f"sweep {case.name}: starting{first_run}", total=len(todo))
-        if jobs == 1:
-            for th, fp in todo:
-                def note(msg, th=th):
-                    bar.update(task, description=msg + ("" if finished else first_run))
-                _stage(f"sweep {case.name}: tracing θ = {th:g}° ({len(finished) + 1} of {len(todo)})")
-                res = sweep_inclination(case, th, hd_range, n, overshoot, progress=note)
-                write(res, target, fp)
-                finished.append(res)
-                bar.advance(task)
-        else:
-            from concurrent.futures import as_completed
-
-            from .parallel import process_pool
-
-            k = min(jobs, len(todo))
-            with process_pool(k) as pool:
-                futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp)
-                           for th, fp in todo}
-                bar.update(task, description=f"sweep {case.name}: starting {k} processes{first_run}")
-                _stage(f"sweep {case.name}: tracing {len(todo)} inclinations in {k} processes")
-                for fut in as_completed(futures):
-                    bar.update(task, description=f"sweep {case.name} ({k} processes)")
-                    th, fp = futures[fut]
-                    res = fut.result()
-                    write(res, target, fp)
-                    finished.append(res)
-                    bar.advance(task)
-                    _stage(f"sweep {case.name}: θ = {th:g}° done ({len(finished)} of {len(todo)})")
-    return finished
 
 
 def _print_sweep(case, results, target, wrote_plot):
@@ -733,32 +668,15 @@ MAX_PROFILE_DEPTHS = 20
 
 
 def _profiles_into(case, depths, start, grid_points, target):
-    from .output.figures import plot_profiles
-    from .output.files import staged_directory, to_json, write_atomic
-    from .output.tables import profile_frame, summary_dict
+    from .workflows import profiles as profiles_of
 
-    sols = []
     with err.status(f"solving {case.name} at {len(depths)} depths …{_first_run_hint()}"):
-        for a in depths:
-            try:
-                sols.append(solve_case(case, H_over_d=a, start=start, grid_points=grid_points))
-            except SolverError as exc:
-                _fail(str(exc), EXIT_NOT_CONVERGED)
-    accuracy = [discretisation_error(case, sol, grid_points) for sol in sols]
-    with staged_directory(target) as stage:
-        frames = []
-        for sol in sols:
-            f = profile_frame(sol)
-            f.insert(0, "H_over_d", sol.H_over_d)
-            frames.append(f)
-        import pandas as pd
-
-        pd.concat(frames, ignore_index=True).to_csv(stage / "profiles.csv", index=False, float_format="%.10g")
-        write_atomic(stage / "summary.json",
-                     to_json({"solutions": [summary_dict(s, case, a) for s, a in zip(sols, accuracy)]}))
-        if case.output.plot:
-            plot_profiles(sols, stage / "profiles.png",
-                          title=f"{case.name}: θ = {case.flow.theta_deg:g}°, free surface: {case.model.free_surface}")
+        try:
+            result = profiles_of(case, hd=depths, start=start, grid_points=grid_points)
+        except SolverError as exc:
+            _fail(str(exc), EXIT_NOT_CONVERGED)
+    sols, accuracy = result.solutions, result.accuracy
+    result.to_files(target, plot=case.output.plot)
     table = Table(title=f"{case.name}: profiles at θ = {case.flow.theta_deg:g}°", title_justify="left")
     for col in ("H/d", "m_T*", "ṁ*", "ν max", "dense part [d]", "90→10 % fall of ν [d]", "regime"):
         table.add_column(col, justify="left" if col == "regime" else "right")
@@ -886,40 +804,26 @@ def compare(
 
 
 def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
-    from .analysis.compare import compare_points, compare_profile, metrics
-    from .analysis.curves import states_at_levels
-    from .output.compare_files import write_compare
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    thetas = ds.thetas
-    results = _trace_for_data(case, thetas, hd_range, n, jobs)
-    if all(r is None for r in results.values()):
-        _fail(f"no computed curve could be traced at θ = {', '.join(f'{t:g}' for t in thetas)}° "
-              f"(H/d {hd_range[0]:g}–{hd_range[1]:g}, N = {n}); nothing written", EXIT_NOT_CONVERGED)
-    _stage(f"compare {case.name}: comparing {len(ds.frame)} points with the traced curves")
-    rows = compare_points(ds.frame, results, case.base.wall_friction_angle_deg)
-    metric = metrics(rows)
+    from .workflows import compare as compare_with
 
-    profile_results = None
-    if prof is not None:
-        profile_results = []
-        groups = list(prof.frame.groupby(["theta_deg", "key", "key_value"], sort=True))
-        name = {"m_T_star": "holdup", "mdot_star": "flow_rate"}
-        with err.status("locating the computed states of the measured profiles …"):
-            by_theta = {}
-            for (th, key, value), _ in groups:
-                by_theta.setdefault((th, key), []).append(value)
-            located = {}
-            for (th, key), values in by_theta.items():
-                found = states_at_levels(case, th, name[key], values, hd_range, n)
-                for v in values:
-                    located[(th, key, v)] = found[v]
-        for (th, key, value), g in groups:
-            states = located[(th, key, value)]
-            profile_results.append({"theta_deg": th, "key": key, "key_value": value, "measured": g,
-                                    "states": states, "summary": compare_profile(g, states)})
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=err, transient=True) as bar:
+        task = bar.add_task(f"tracing {case.name} at {len(ds.thetas)} inclination(s){_first_run_hint(progress=True)}",
+                            total=len(ds.thetas))
 
-    written = write_compare(target, case, ds, rows, metric, results, hd_range, n, plot=plot and case.output.plot,
-                            profile_results=profile_results, profile_data=prof)
+        def note(msg):
+            if getattr(msg, "done", None) is not None:
+                bar.update(task, completed=msg.done, description=str(msg))
+            _stage(str(msg))
+        try:
+            result = compare_with(case, ds, prof, hd_range=hd_range, grid_points=n, jobs=jobs, progress=note)
+        except SolverError as exc:
+            _fail(str(exc), EXIT_NOT_CONVERGED)
+    rows, metric, results = result.points, result.metrics, result.curves
+    profile_results = list(result.profile_results) if prof is not None else None
+    written = result.to_files(target, plot=plot and case.output.plot)
     _synthetic_note(ds)
     out.print(_metrics_table(f"{case.name}: data against computed curves (N = {n}, H/d {hd_range[0]:.3g}–"
                              f"{hd_range[1]:.3g})", metric))
@@ -944,24 +848,6 @@ def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
             out.print(f"profile θ = {pr['theta_deg']:g}°, {pr['key']} = {pr['key_value']:.4g}: "
                       f"{len(pr['states'])} stable state(s); {text}", highlight=False)
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
-
-
-def _trace_for_data(case, thetas, hd_range, n, jobs):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from .analysis.curves import curves_for
-
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=err, transient=True) as bar:
-        task = bar.add_task(f"tracing {case.name} at {len(thetas)} inclination(s){_first_run_hint(progress=True)}",
-                            total=len(thetas))
-
-        _stage(f"tracing {case.name} at {len(thetas)} inclination(s)")
-
-        def note(th, done, total):
-            bar.update(task, completed=done, description=f"traced θ = {th:g}°")
-            _stage(f"traced θ = {th:g}° ({done} of {total})")
-        return curves_for(case, thetas, hd_range, n, jobs=jobs, progress=note)
 
 
 @app.command()
@@ -1021,37 +907,26 @@ def fit(
     with _writing(target, where):
         _warn_bases(ds, case)
         err.print(ds.describe(), highlight=False, soft_wrap=True)
-        _fit_into(case, ds, params, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target, plot)
+        _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid, starts,
+                  max_evals, target, plot)
 
 
-def _fit_into(case, ds, params, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target, plot):
-    from .analysis.fit import Fitter, overrides_for
-    from .output.compare_files import write_fit
-
-    def note(msg):
-        st.update(f"fit: {msg}")
-        _stage(f"fit: {msg}")
+def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
+              plot):
+    from .workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
                     f"{_first_run_hint()}") as st:
-        with Fitter(case, ds.frame, params, hd_range, grid_points, jobs=jobs, residual=residual,
-                    progress=note) as fitter:
-            result = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)
-            start_values = [p["start"] for p in result.parameters]
-            best_values = [p["best"] for p in result.parameters]
-            before, after = fitter.curves([start_values, best_values])
-            rows_start, rows_best = fitter.rows(start_values), fitter.rows(best_values)
-    if all(r is None for r in after.values()):
-        _fail(f"no computed curve could be traced at the fitted values at θ = "
-              f"{', '.join(f'{t:g}' for t in ds.thetas)}°; nothing written", EXIT_NOT_CONVERGED)
-    try:
-        fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
-    except CaseError as exc:
-        _fail(str(exc))
-    settings = {"vary": [p.name for p in params], "grid": grid, "starts": starts, "max_evals": max_evals,
-                "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step}
-    written = write_fit(target, case, fitted_case, ds, result, rows_start, rows_best, before, after, hd_range,
-                        grid_points, settings, plot=plot and case.output.plot)
+        def note(msg):
+            st.update(str(msg))
+            _stage(str(msg))
+        try:
+            fitted = fit_to(case, ds, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
+                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note)
+        except SolverError as exc:
+            _fail(str(exc), EXIT_NOT_CONVERGED)
+    result = fitted.estimate
+    written = fitted.to_files(target, plot=plot and case.output.plot)
     _synthetic_note(ds)
     table = Table(title=f"{case.name}: fit to {len(ds.frame)} points (N = {grid_points}, H/d "
                         f"{hd_range[0]:.3g}–{hd_range[1]:.3g})", title_justify="left")

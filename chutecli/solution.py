@@ -111,6 +111,21 @@ class Solution:
     state: np.ndarray | None = field(default=None, repr=False)
 
     # --- headline numbers (MODEL.md §6) -----------------------------------
+    def to_dataframe(self):
+        """profile.csv as a pandas DataFrame: one row per grid point (and tail point), columns and units as
+        :data:`chutecli.output.tables.PROFILE_COLUMNS`."""
+        # The one definition of the table is the writer's; imported here, not at module level, so that
+        # this module stays below output/ (a convenience for notebooks, like plot below).
+        from .output.tables import profile_frame
+
+        return profile_frame(self)
+
+    def plot(self, title: str | None = None):
+        """Velocity, volume fraction and grain temperature against y/d (locked layers shaded): a figure."""
+        from .output.figures import profile_figure
+
+        return profile_figure(self, title if title is not None else self.case_name)
+
     @property
     def surface(self):
         """The free-surface condition object (:mod:`chutecli.model.free_surface`)."""

@@ -25,7 +25,7 @@ try:
     import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of api._refine_root)
     import scipy.optimize  # noqa: F401  (brentq: same)
 
-    from . import cli, sweep  # noqa: F401  (cli: the workers import the `chute` script as their __main__)
+    from . import cli, tracing  # noqa: F401  (cli: the workers import the `chute` script as their __main__)
 except Exception:  # noqa: BLE001
     pass
 
@@ -38,7 +38,7 @@ try:
     if enabled():
         from .case import default_case
         from .numerics import shooting
-        from .sweep import sweep_inclination
+        from .tracing import sweep_inclination
 
         # A short trace runs every kernel a sweep uses (scan, surface ν(1),
         # the compiled Newton, box residual/Jacobian and band LU in the

@@ -20,8 +20,8 @@ from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics.family import ChuteFamily
 from chutecli.solution import solution_from_state
-from chutecli.sweep import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
-from chutecli.sweep import _on_trace_grid as sweep_on_trace_grid
+from chutecli.tracing import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
+from chutecli.tracing import _on_trace_grid as sweep_on_trace_grid
 from conftest import CASES
 
 REFERENCE_N = 1281

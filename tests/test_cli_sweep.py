@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import chutecli.sweep
+import chutecli.tracing
 from chutecli.output.files import MANIFEST
 from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, listing, plain  # noqa: F401
 
@@ -87,12 +87,12 @@ def hidden_files(folder: Path) -> list[Path]:
 
 
 def counting(monkeypatch, fail_for=()):
-    """Replace chutecli.sweep.sweep_inclination (imported by the CLI at call time) with a recorder.
+    """Replace chutecli.tracing.sweep_inclination (imported by the CLI at call time) with a recorder.
 
     Calls the real function, except for an inclination in ``fail_for``, for
     which it raises KeyboardInterrupt (as a Ctrl-C in the middle of it would).
     """
-    real = chutecli.sweep.sweep_inclination
+    real = chutecli.tracing.sweep_inclination
     calls: list[float] = []
 
     def wrapper(case, theta_deg, *args, **kwargs):
@@ -101,7 +101,7 @@ def counting(monkeypatch, fail_for=()):
             raise KeyboardInterrupt
         return real(case, theta_deg, *args, **kwargs)
 
-    monkeypatch.setattr(chutecli.sweep, "sweep_inclination", wrapper)
+    monkeypatch.setattr(chutecli.tracing, "sweep_inclination", wrapper)
     return calls
 
 
@@ -109,7 +109,7 @@ def forbid_recomputation(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("sweep_inclination was called on a resumed sweep")
 
-    monkeypatch.setattr(chutecli.sweep, "sweep_inclination", boom)
+    monkeypatch.setattr(chutecli.tracing, "sweep_inclination", boom)
 
 
 def interpolate_on_branch(rows: pd.DataFrame, mdot: float):
@@ -586,15 +586,15 @@ def test_solve_all_rough_19(tmp_path):
 def test_solve_all_estimates_on_the_trace_family(tmp_path, monkeypatch):
     """Wiring: each state of --all is estimated with traced=True, also under --method picard (the
     trace is Newton's either way); test_accuracy.py checks what traced=True computes."""
-    import chutecli.cli
+    import chutecli.workflows  # the command calls chutecli.states, which estimates each state
 
-    seen, real = [], chutecli.cli.discretisation_error
+    seen, real = [], chutecli.workflows.discretisation_error
 
     def spy(*args, **kw):
         seen.append(kw.get("traced", False))
         return real(*args, **kw)
 
-    monkeypatch.setattr(chutecli.cli, "discretisation_error", spy)
+    monkeypatch.setattr(chutecli.workflows, "discretisation_error", spy)
     result = invoke(["solve", SMOOTH, "--hd", "10.3", "--all", "--method", "picard", "--out", tmp_path / "o", *FAST])
     assert result.exit_code == 0, result.stderr
     assert seen == [True, True, True]

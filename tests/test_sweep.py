@@ -20,7 +20,7 @@ from chutecli.numerics import discretisation as ds
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
 from chutecli.numerics.steady import interpolate_state
-from chutecli.sweep import analyse, sweep_inclination, trace_inclination
+from chutecli.tracing import analyse, sweep_inclination, trace_inclination
 from conftest import CASES
 
 N = 81
@@ -154,7 +154,7 @@ def test_a_seed_moved_to_the_trace_grid_solves_the_traced_equations():
     smoothed system the trace follows (it was the exact kink: residual 0.4 in the family)."""
     import chutecli
     from chutecli.case import default_case
-    from chutecli.sweep import _on_trace_grid, trace_grid
+    from chutecli.tracing import _on_trace_grid, trace_grid
 
     case = apply_overrides(default_case(), ["model.free_surface=asymptotic", "numerics.lock_smoothing=1e-2"])
     seed = chutecli.solve(case, grid_points=41)

@@ -3,7 +3,7 @@
 - :func:`hd_range_for` — the H/d range to trace so that the curves cover the
   data's hold-ups;
 - :func:`curve_at` — one inclination traced with the sweep engine
-  (:func:`chutecli.sweep.sweep_inclination`), optionally with parameter
+  (:func:`chutecli.tracing.sweep_inclination`), optionally with parameter
   overrides; a module-level function so that it can run in a worker process;
 - :func:`curves_for` — every inclination of a data set, cached per
   (case, θ, range, grid) in the calling process and optionally in parallel;
@@ -19,7 +19,7 @@ import json
 
 import numpy as np
 
-from ..sweep import SEED_DEPTHS
+from ..tracing import SEED_DEPTHS
 
 #: ν̄ below which no traced flow is expected: the upper end of the H/d range is
 #: 2.5 max(m_T*)/0.3 (MODEL.md §6, m_T* = (H/d) ν̄).
@@ -54,7 +54,7 @@ def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=S
     caught: a parameter set where the tracer fails counts as "no curve".
     """
     from ..case import apply_overrides
-    from ..sweep import sweep_inclination
+    from ..tracing import sweep_inclination
 
     if overrides:
         case = apply_overrides(case, list(overrides))
@@ -126,7 +126,7 @@ def states_at_levels(case, theta_deg, name, targets, hd_range, grid_points, stab
     """
     from ..numerics.continuation import Continuation
     from ..numerics.family import ChuteFamily
-    from ..sweep import TRACE_DEFAULTS, level_crossings, point_solution, trace_inclination
+    from ..tracing import TRACE_DEFAULTS, level_crossings, point_solution, trace_inclination
     from .branches import split_branches
 
     n = int(grid_points)

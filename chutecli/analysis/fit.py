@@ -57,7 +57,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..sweep import SEED_DEPTHS
+from ..tracing import SEED_DEPTHS
 from .compare import compare_points, metrics
 from .curves import curve_at
 
@@ -154,7 +154,7 @@ def _task(case, theta, hd_range, grid_points, overrides, seed_depths, trace_opti
 
 
 @dataclass
-class FitResult:
+class FitEstimate:
     """Everything a fit found (plain values, JSON-ready through output.files.to_json)."""
 
     parameters: list  # dicts: name, key, symbol, lo, hi, log, start, best, stderr, ci95, ci95_unscaled, at_bound
@@ -362,7 +362,7 @@ class Fitter:
             })
         m_start = metrics(self.rows(start_values))
         m_best = metrics(self.rows(values))
-        return FitResult(
+        return FitEstimate(
             parameters=params, chi2_start=chi2_start, chi2_best=chi2, n_points=n, dof=dof, reduced_chi2=red,
             covariance=cov_v.tolist(), correlation=corr.tolist(), condition_number=cond,
             singular_values=sv.tolist(), grid=table,

@@ -1,0 +1,756 @@
+"""The Python API of every ``chute`` command: one function each, with the command's names and defaults.
+
+>>> import chutecli
+>>> case = chutecli.load_case("cases/jnj1990-smooth.toml")
+>>> sw = chutecli.sweep(case, theta_deg=[15, 16], hd_range=(1, 30), grid_points=41)
+>>> sw.curves.head()                      # curves.csv as a DataFrame
+>>> sw.jumps, sw.folds, sw.branches, sw.hysteresis
+>>> fig = sw.plot()
+>>> sw.to_files("runs/sweep")             # exactly the files `chute sweep` writes
+
+Each function checks its arguments before any work (errors name the Python
+argument) and returns a frozen result object holding what the command
+writes: tables as pandas DataFrames with the CSV column names, ``to_files``
+(the command's files, through the same writers) and ``plot`` (a matplotlib
+figure).  The command line (:mod:`chutecli.cli`) calls these functions and
+only parses, prints and exits.
+
+Progress: ``progress=True`` prints one line per stage to stderr; a callable
+is called with each message, a :class:`Step` (a string that may also carry
+``done`` and ``total`` counts of the stage's units, e.g. inclinations).
+"""
+
+from __future__ import annotations
+
+import numbers
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .api import checked_arguments, discretisation_error, solve
+from .case import H_OVER_D_RANGE, Case, parse_theta_values
+from .errors import ArgumentError, ArgumentTypeError, SolverError
+
+__all__ = ["sweep", "profiles", "states", "compare", "fit", "SweepResult", "ProfilesResult", "StatesResult",
+           "CompareResult", "FitResult", "Step"]
+
+
+# ---------------------------------------------------------------------------
+# Argument checks shared by the functions below
+# ---------------------------------------------------------------------------
+
+class Step(str):
+    """A progress message; ``done`` of ``total`` units finished (None where not counted)."""
+
+    done: int | None
+    total: int | None
+
+    def __new__(cls, text, done=None, total=None):
+        self = super().__new__(cls, text)
+        self.done, self.total = done, total
+        return self
+
+
+def _reporter(progress) -> Callable[[str], None]:
+    if progress is None or progress is False:
+        return lambda msg: None
+    if progress is True:
+        return lambda msg: print(msg, file=sys.stderr, flush=True)
+    if callable(progress):
+        return progress
+    raise ArgumentTypeError(f"progress: expected True, False, None or a callable, got {type(progress).__name__}")
+
+
+def _thetas(function: str, theta_deg, case: Case) -> list[float]:
+    if theta_deg is None:
+        if not case.sweep.theta_deg:
+            raise ArgumentError(f"{function}: theta_deg: no inclinations: give theta_deg or [sweep] theta_deg "
+                                f"in the case")
+        values = list(case.sweep.theta_deg)
+    elif isinstance(theta_deg, str):
+        try:
+            values = list(parse_theta_values(theta_deg))
+        except ValueError as exc:
+            raise ArgumentError(f"{function}: theta_deg: {exc}") from None
+    elif isinstance(theta_deg, numbers.Real) and not isinstance(theta_deg, bool):
+        values = [theta_deg]
+    else:
+        try:
+            values = list(theta_deg)
+        except TypeError:
+            raise ArgumentTypeError(f"{function}: theta_deg: expected a number, a list of numbers or a range "
+                                    f"string '15:18:0.5', got {type(theta_deg).__name__}") from None
+    out = []
+    for v in values:
+        checked_arguments(function, case, theta_deg=v)  # the case file's bounds, naming theta_deg
+        out.append(float(v))
+    if not out:
+        raise ArgumentError(f"{function}: theta_deg: no inclinations given")
+    return list(dict.fromkeys(out))
+
+
+def _hd_range(function: str, hd_range, case: Case) -> tuple[float, float]:
+    if hd_range is None:
+        return case.sweep.H_over_d_min, case.sweep.H_over_d_max
+    try:
+        lo, hi = (float(v) for v in hd_range)
+    except (TypeError, ValueError):
+        raise ArgumentTypeError(f"{function}: hd_range: expected (min, max) in particle diameters, "
+                                f"got {hd_range!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi <= H_OVER_D_RANGE[1]):
+        raise ArgumentError(f"{function}: hd_range: need 0 < min < max <= {H_OVER_D_RANGE[1]:g}; got {hd_range!r}")
+    return lo, hi
+
+
+def _positive_int(function: str, name: str, value, lo=1, hi=None) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ArgumentTypeError(f"{function}: {name}: expected an integer, got {type(value).__name__} {value!r}")
+    if value < lo or (hi is not None and value > hi):
+        raise ArgumentError(f"{function}: {name}: must be in [{lo}, {hi if hi is not None else '∞'}], got {value}")
+    return int(value)
+
+
+def _grid(function: str, case: Case, grid_points) -> int:
+    checked_arguments(function, case, grid_points=grid_points)
+    return int(grid_points or case.numerics.grid_points)
+
+
+def _data(function: str, data, case: Case, profiles=False):
+    from .data import DataSet, read_curve_data, read_profile_data
+
+    if isinstance(data, DataSet):
+        return data
+    if not isinstance(data, (str, Path)):
+        raise ArgumentTypeError(f"{function}: {'profiles' if profiles else 'data'}: expected a CSV path or a "
+                                f"chutecli.data.DataSet, got {type(data).__name__}")
+    return read_profile_data(data) if profiles else read_curve_data(data, case)
+
+
+# ---------------------------------------------------------------------------
+# chute sweep
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Every traced curve of each inclination, and its branches, folds and jumps (``chute sweep``).
+
+    Attributes
+    ----------
+    case : Case
+    inclinations : tuple of chutecli.tracing.InclinationResult
+        One per inclination, in increasing θ.
+    hd_range : (float, float)
+        H/d range traced [particle diameters].
+    grid_points : int
+    overshoot : float
+        Relative feed overshoot used for the jump front speeds.
+    """
+
+    case: Case
+    inclinations: tuple
+    hd_range: tuple
+    grid_points: int
+    overshoot: float = 0.01
+
+    @property
+    def theta_deg(self) -> list[float]:
+        """The inclinations [degrees]."""
+        return [r.theta_deg for r in self.inclinations]
+
+    @property
+    def curves(self):
+        """curves.csv: one row per traced point (columns of :data:`chutecli.output.sweep_files.CURVE_COLUMNS`)."""
+        from .output.sweep_files import CURVE_COLUMNS, curves_rows
+
+        return _frame(curves_rows(self.inclinations), CURVE_COLUMNS)
+
+    @property
+    def jumps(self):
+        """jumps.csv: one row per forced jump between branches."""
+        from .output.sweep_files import JUMP_COLUMNS, jumps_rows
+
+        return _frame(jumps_rows(self.inclinations), JUMP_COLUMNS)
+
+    @property
+    def folds(self):
+        """Located folds and extrema (of H/d, ṁ*, m_T*) along every curve, with ``theta_deg``."""
+        return _frame([{"theta_deg": r.theta_deg, **e} for r in self.inclinations for e in r.events])
+
+    @property
+    def branches(self):
+        """One row per branch (a piece of a curve with one sign of dṁ*/dm_T*), with ``theta_deg``."""
+        return _frame([{"theta_deg": r.theta_deg, **b} for r in self.inclinations for b in r.branches])
+
+    @property
+    def hysteresis(self):
+        """Feed intervals with several stable states: ``theta_deg, mdot_star_min, mdot_star_max, stable_states``."""
+        return _frame([{"theta_deg": r.theta_deg, "mdot_star_min": a, "mdot_star_max": b, "stable_states": n}
+                       for r in self.inclinations for a, b, n in r.intervals],
+                      ["theta_deg", "mdot_star_min", "mdot_star_max", "stable_states"])
+
+    def to_files(self, folder, plot: bool = True) -> Path:
+        """Write exactly the files of ``chute sweep`` (curves.csv, jumps.csv, sweep.json, curves.png,
+        inclinations/theta-<θ>/) into ``folder``, through the same writers."""
+        from .output.sweep_files import fingerprint, write_combined, write_inclination
+
+        folder = Path(folder)
+        for r in self.inclinations:
+            write_inclination(r, folder, fingerprint(self.case, r.theta_deg, self.hd_range, self.grid_points,
+                                                     self.overshoot))
+        write_combined(self.case, list(self.inclinations), folder, self.hd_range, self.grid_points, plot=plot)
+        return folder
+
+    def plot(self, ax=None):
+        """ṁ* against m_T* for every inclination: a new figure (the paper's axes beside a log–log view),
+        or, given ``ax``, the curves drawn on it.  Returns the figure or the axes."""
+        from .output.figures import _draw_curves, curves_figure
+
+        if ax is None:
+            return curves_figure(list(self.inclinations), title=self.case.name)
+        import matplotlib.pyplot as plt
+
+        _draw_curves(ax, list(self.inclinations), plt.cm.viridis(np.linspace(0.0, 0.9, max(len(self.inclinations),
+                                                                                           1))))
+        return ax
+
+
+def _frame(rows, columns=None):
+    import pandas as pd
+
+    frame = pd.DataFrame(list(rows))
+    if columns is not None:
+        frame = frame.reindex(columns=list(columns))
+    return frame
+
+
+def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int = 1, overshoot: float = 0.01,
+          progress=False, checkpoint=None, resume: bool = False) -> SweepResult:
+    """Trace the ṁ*–m_T* curves of each inclination through their folds (``chute sweep``).
+
+    Parameters
+    ----------
+    case : Case
+    theta_deg : float, sequence of float or str, optional
+        Inclinations [degrees]: one, a list, or a range ``"15:18:0.5"``.
+        Default: ``[sweep] theta_deg`` of the case.
+    hd_range : (float, float), optional
+        H/d range to trace [particle diameters]. Default: the case's ``[sweep]`` range.
+    grid_points : int, optional
+        Grid points across the layer. Default: ``numerics.grid_points``.
+    jobs : int
+        Inclinations traced in parallel processes.
+    overshoot : float
+        Relative feed overshoot past a threshold used for the jump front speed, in [1e-6, 0.5].
+    progress : bool or callable
+        True: one line per stage on stderr; a callable receives each message.
+    checkpoint : path, optional
+        Folder into which each inclination is written as soon as it finishes
+        (``inclinations/theta-<θ>/``, as the command does), so that an
+        interrupted sweep can be continued.
+    resume : bool
+        With ``checkpoint``: reuse inclinations already finished there with
+        the same case and options.
+
+    Returns
+    -------
+    SweepResult
+    """
+    from .output.sweep_files import fingerprint, load_inclination, write_inclination
+
+    case = checked_arguments("sweep", case)
+    thetas = _thetas("sweep", theta_deg, case)
+    hd = _hd_range("sweep", hd_range, case)
+    n = _grid("sweep", case, grid_points)
+    jobs = _positive_int("sweep", "jobs", jobs)
+    if isinstance(overshoot, bool) or not isinstance(overshoot, numbers.Real) or not 1e-6 <= overshoot <= 0.5:
+        raise ArgumentError(f"sweep: overshoot: must be a number in [1e-06, 0.5], got {overshoot!r}")
+    if resume and checkpoint is None:
+        raise ArgumentError("sweep: resume: needs a checkpoint folder to resume from")
+    note = _reporter(progress)
+    done, todo = {}, []
+    for th in thetas:
+        fp = fingerprint(case, th, hd, n, overshoot)
+        prev = load_inclination(Path(checkpoint), th, fp) if (resume and checkpoint is not None) else None
+        if prev is not None:
+            done[th] = prev
+        else:
+            todo.append((th, fp))
+    if resume and done:
+        note(f"resuming: {len(done)} of {len(thetas)} inclinations already finished in {checkpoint}")
+
+    def finished(res, fp):
+        if checkpoint is not None:
+            write_inclination(res, Path(checkpoint), fp)
+        done[res.theta_deg] = res
+
+    _trace_inclinations(case, todo, hd, n, overshoot, jobs, note, finished)
+    return SweepResult(case=case, inclinations=tuple(done[th] for th in sorted(done)), hd_range=hd,
+                       grid_points=n, overshoot=float(overshoot))
+
+
+def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished):
+    """Trace each (θ, fingerprint) of ``todo``, calling ``finished(result, fingerprint)`` as each ends."""
+    from .tracing import sweep_inclination
+
+    if not todo:
+        return
+    if jobs == 1 or len(todo) == 1:
+        for k, (th, fp) in enumerate(todo, start=1):
+            note(Step(f"sweep {case.name}: tracing θ = {th:g}° ({k} of {len(todo)})", k - 1, len(todo)))
+            finished(sweep_inclination(case, th, hd_range, n, overshoot, progress=note), fp)
+            note(Step(f"sweep {case.name}: θ = {th:g}° done ({k} of {len(todo)})", k, len(todo)))
+        return
+    from concurrent.futures import as_completed
+
+    from .parallel import process_pool
+
+    k = min(jobs, len(todo))
+    with process_pool(k) as pool:
+        futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp) for th, fp in todo}
+        note(Step(f"sweep {case.name}: tracing {len(todo)} inclinations in {k} processes", 0, len(todo)))
+        for count, fut in enumerate(as_completed(futures), start=1):
+            th, fp = futures[fut]
+            finished(fut.result(), fp)
+            note(Step(f"sweep {case.name}: θ = {th:g}° done ({count} of {len(todo)})", count, len(todo)))
+
+
+# ---------------------------------------------------------------------------
+# chute profiles
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ProfilesResult:
+    """Solutions at several depths of one inclination (``chute profiles``, like the paper's figure 19).
+
+    Attributes
+    ----------
+    case : Case
+    solutions : tuple of Solution
+    accuracy : tuple of chutecli.analysis.accuracy.GridErrorEstimate
+        The estimated grid error of each solution (Richardson, as ``chute solve``).
+    """
+
+    case: Case
+    solutions: tuple
+    accuracy: tuple
+
+    @property
+    def table(self):
+        """One row per depth: H/d, m_T*, ṁ*, the densest ν, the dense part and the fall of ν at the surface [d]."""
+        return _frame([{"H_over_d": s.H_over_d, "m_T_star": s.holdup, "mdot_star": s.flow_rate,
+                        "nu_max": float(np.max(s.nu)), "dense_thickness_d": s.dense_thickness_d,
+                        "surface_sharpness_d": s.surface_sharpness_d, "regime": s.regime} for s in self.solutions])
+
+    @property
+    def profiles(self):
+        """profiles.csv: every depth's profile, with a column ``H_over_d``."""
+        import pandas as pd
+
+        from .output.tables import profile_frame
+
+        frames = []
+        for s in self.solutions:
+            f = profile_frame(s)
+            f.insert(0, "H_over_d", s.H_over_d)
+            frames.append(f)
+        return pd.concat(frames, ignore_index=True)
+
+    def to_files(self, folder, plot: bool = True) -> Path:
+        """Write exactly the files of ``chute profiles`` into ``folder``."""
+        from .output.solve_files import write_profiles
+
+        write_profiles(Path(folder), self.case, list(self.solutions), list(self.accuracy), plot=plot)
+        return Path(folder)
+
+    def plot(self):
+        """Velocity, volume fraction and temperature of every depth on one figure."""
+        from .output.figures import profiles_figure
+
+        return profiles_figure(list(self.solutions), title=f"{self.case.name}: θ = {self.case.flow.theta_deg:g}°")
+
+
+def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0), start=None,
+             grid_points=None, progress=False) -> ProfilesResult:
+    """Solve at several depths of one inclination (``chute profiles``).
+
+    Parameters
+    ----------
+    case : Case
+    theta_deg : float, optional
+        Inclination [degrees]. Default: ``flow.theta_deg``.
+    hd : sequence of float
+        Depths H/d [particle diameters], at most 20.
+    start : {"loose", "dense"}, optional
+        Which solution at each depth. Default: ``numerics.start``.
+    grid_points : int, optional
+
+    Raises
+    ------
+    SolverError
+        At the first depth with no converged solution.
+    """
+    case = checked_arguments("profiles", case, theta_deg=theta_deg, grid_points=grid_points, start=start)
+    if isinstance(hd, (str, bytes)) or not isinstance(hd, Sequence) and not isinstance(hd, np.ndarray):
+        raise ArgumentTypeError(f"profiles: hd: expected a sequence of depths, got {type(hd).__name__}")
+    depths = [float(a) for a in hd]
+    if not depths or len(depths) > 20:
+        raise ArgumentError(f"profiles: hd: expected 1 to 20 depths, got {len(depths)}")
+    for a in depths:
+        checked_arguments("profiles", case, H_over_d=a)
+    note = _reporter(progress)
+    sols = []
+    for a in depths:
+        note(f"profiles {case.name}: solving at H/d = {a:g}")
+        sols.append(solve(case, H_over_d=a, start=start, grid_points=grid_points))
+    accuracy = tuple(discretisation_error(case, s, grid_points) for s in sols)
+    return ProfilesResult(case=case, solutions=tuple(sols), accuracy=accuracy)
+
+
+# ---------------------------------------------------------------------------
+# chute solve --all / --mdot
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StatesResult:
+    """Every state on the traced curves at one depth, or with one feed (``chute solve --all`` / ``--mdot``).
+
+    Attributes
+    ----------
+    case : Case
+        With ``flow.theta_deg`` (and ``flow.H_over_d`` for a depth) set.
+    states : tuple of chutecli.tracing.State
+        Each with its ``solution``, ``branch``, ``curve`` and ``stable``.
+    accuracy : tuple
+        The estimated grid error of each state.
+    selected_by : dict
+        ``{"H_over_d": …}`` or ``{"mdot_star": …}``.
+    """
+
+    case: Case
+    states: tuple
+    accuracy: tuple
+    selected_by: dict = field(default_factory=dict)
+
+    @property
+    def table(self):
+        """solutions.csv: one row per state."""
+        from .output.tables import states_frame
+
+        return states_frame(list(self.states))
+
+    def to_files(self, folder, plot: bool = True) -> Path:
+        """Write exactly the files of ``chute solve --all`` (or ``--mdot``) into ``folder``."""
+        from .output.solve_files import write_states
+
+        write_states(Path(folder), self.case, list(self.states), list(self.accuracy), self.selected_by, plot=plot)
+        return Path(folder)
+
+
+def states(case: Case, *, theta_deg=None, H_over_d=None, flow_rate=None, grid_points=None,
+           progress=False) -> StatesResult:
+    """Every state on the traced curves of one inclination at a depth, or carrying a feed rate.
+
+    Give ``H_over_d`` (default: ``flow.H_over_d``) or ``flow_rate`` (ṁ*, then
+    the depth of each state is found).
+
+    Raises
+    ------
+    SolverError
+        When no state is found.
+    """
+    from .tracing import states_at_depth, states_at_feed
+
+    case = checked_arguments("states", case, theta_deg=theta_deg, H_over_d=H_over_d, grid_points=grid_points)
+    if flow_rate is not None:
+        if isinstance(flow_rate, bool) or not isinstance(flow_rate, numbers.Real) or \
+                not (np.isfinite(flow_rate) and flow_rate > 0):
+            raise ArgumentError(f"states: flow_rate: must be a positive number, got {flow_rate!r}")
+        if H_over_d is not None:
+            raise ArgumentError("states: give H_over_d or flow_rate, not both")
+    note = _reporter(progress)
+    th = case.flow.theta_deg
+    if flow_rate is not None:
+        found = states_at_feed(case, th, float(flow_rate), grid_points=grid_points, progress=note)
+        selected, what = {"mdot_star": float(flow_rate)}, f"ṁ* = {float(flow_rate):g}"
+    else:
+        found = states_at_depth(case, th, case.flow.H_over_d, grid_points=grid_points, progress=note)
+        selected, what = {"H_over_d": case.flow.H_over_d}, f"H/d = {case.flow.H_over_d:g}"
+    if not found:
+        raise SolverError(f"no steady solution with {what} at θ = {th:g}° was found on the traced curves "
+                          f"(H/d range {case.sweep.H_over_d_min:g}–{case.sweep.H_over_d_max:g})")
+    accuracy = tuple(discretisation_error(case, s.solution, grid_points, traced=True) for s in found)
+    return StatesResult(case=case, states=tuple(found), accuracy=accuracy, selected_by=selected)
+
+
+# ---------------------------------------------------------------------------
+# chute compare
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CompareResult:
+    """Measured points (and profiles) against the computed curves (``chute compare``).
+
+    Attributes
+    ----------
+    case : Case
+    data : chutecli.data.DataSet
+    points : pandas.DataFrame
+        comparison.csv: one row per measured point.
+    metrics : dict
+        metrics.json's errors: overall, per θ, per base, per entry.
+    curves : dict θ → InclinationResult or None
+    hd_range : (float, float)
+    grid_points : int
+    profile_data : DataSet or None
+    profile_results : tuple of dict
+        Per measured profile: the stable states at its hold-up or feed, and how each compares.
+    """
+
+    case: Case
+    data: Any
+    points: Any
+    metrics: dict
+    curves: dict
+    hd_range: tuple
+    grid_points: int
+    profile_data: Any = None
+    profile_results: tuple = ()
+
+    @property
+    def missing(self) -> list[float]:
+        """Inclinations [degrees] at which no curve could be traced."""
+        return [t for t, r in self.curves.items() if r is None]
+
+    def to_files(self, folder, plot: bool = True) -> list[str]:
+        """Write exactly the files of ``chute compare``; returns their names."""
+        from .output.compare_files import write_compare
+
+        return write_compare(Path(folder), self.case, self.data, self.points, self.metrics, self.curves,
+                             self.hd_range, self.grid_points, plot=plot,
+                             profile_results=list(self.profile_results) if self.profile_data is not None else None,
+                             profile_data=self.profile_data)
+
+    def plot(self):
+        """One panel per θ: stable branches solid, unstable dashed, the data on top."""
+        from .output.compare_files import _title, curves_with_data_figure, data_label
+
+        return curves_with_data_figure(self.points, [self.curves], ["computed"],
+                                       _title("compare", self.case, data_label(self.data.frame)))
+
+
+def _data_hd_range(function, hd_range, case, holdups):
+    from .analysis.curves import hd_range_for
+
+    return _hd_range(function, hd_range, case) if hd_range is not None else hd_range_for(holdups, case)
+
+
+def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jobs: int = 1,
+            progress=False) -> CompareResult:
+    """Compare measured (m_T*, ṁ*) points, and optionally velocity profiles, with the computed curves.
+
+    Parameters
+    ----------
+    case : Case
+    data : path or chutecli.data.DataSet
+        Measured points (see :mod:`chutecli.data` for the columns).
+    profiles : path or DataSet, optional
+        Measured velocity profiles.
+    hd_range : (float, float), optional
+        H/d range to trace. Default: from the data's hold-ups.
+    grid_points : int, optional
+    jobs : int
+        Inclinations traced in parallel processes.
+
+    Raises
+    ------
+    DataError
+        A bad data file.
+    SolverError
+        No curve could be traced at any inclination of the data.
+    """
+    from .analysis.compare import compare_points, compare_profile, metrics
+    from .analysis.curves import curves_for, states_at_levels
+
+    case = checked_arguments("compare", case, grid_points=grid_points)
+    jobs = _positive_int("compare", "jobs", jobs)
+    ds = _data("compare", data, case)
+    prof = _data("compare", profiles, case, profiles=True) if profiles is not None else None
+    n = _grid("compare", case, grid_points)
+    holdups = list(ds.frame["m_T_star"])
+    if prof is not None and (prof.frame["key"] == "m_T_star").any():
+        holdups += list(prof.frame["key_value"])
+    hd = _data_hd_range("compare", hd_range, case, holdups)
+    note = _reporter(progress)
+    thetas = ds.thetas
+    note(f"tracing {case.name} at {len(thetas)} inclination(s)")
+    results = curves_for(case, thetas, hd, n, jobs=jobs,
+                         progress=lambda th, done, total: note(Step(f"traced θ = {th:g}° ({done} of {total})",
+                                                                    done, total)))
+    if all(r is None for r in results.values()):
+        raise SolverError(f"no computed curve could be traced at θ = {', '.join(f'{t:g}' for t in thetas)}° "
+                          f"(H/d {hd[0]:g}–{hd[1]:g}, N = {n}); nothing written")
+    note(f"compare {case.name}: comparing {len(ds.frame)} points with the traced curves")
+    rows = compare_points(ds.frame, results, case.base.wall_friction_angle_deg)
+    metric = metrics(rows)
+
+    profile_results = []
+    if prof is not None:
+        groups = list(prof.frame.groupby(["theta_deg", "key", "key_value"], sort=True))
+        name = {"m_T_star": "holdup", "mdot_star": "flow_rate"}
+        note("locating the computed states of the measured profiles")
+        by_theta: dict = {}
+        for (th, key, value), _ in groups:
+            by_theta.setdefault((th, key), []).append(value)
+        located = {}
+        for (th, key), values in by_theta.items():
+            found = states_at_levels(case, th, name[key], values, hd, n)
+            for v in values:
+                located[(th, key, v)] = found[v]
+        for (th, key, value), g in groups:
+            st = located[(th, key, value)]
+            profile_results.append({"theta_deg": th, "key": key, "key_value": value, "measured": g,
+                                    "states": st, "summary": compare_profile(g, st)})
+    return CompareResult(case=case, data=ds, points=rows, metrics=metric, curves=results, hd_range=hd,
+                         grid_points=n, profile_data=prof, profile_results=tuple(profile_results))
+
+
+# ---------------------------------------------------------------------------
+# chute fit
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FitResult:
+    """A weighted least-squares fit of uncertain parameters to measured points (``chute fit``).
+
+    Attributes
+    ----------
+    case : Case
+        The case the fit started from.
+    fitted_case : Case
+        The case with the fitted values (``fitted-case.toml``).
+    data : chutecli.data.DataSet
+    estimate : chutecli.analysis.fit.FitEstimate
+        Values, standard errors, 95 % intervals, χ², covariance, the runs.
+    points_start, points_best : pandas.DataFrame
+        Per-point comparison at the start and at the fitted values.
+    curves_start, curves_best : dict θ → InclinationResult or None
+    hd_range : (float, float)
+    grid_points : int
+    settings : dict
+        The options of the fit (recorded in fit.json).
+    """
+
+    case: Case
+    fitted_case: Case
+    data: Any
+    estimate: Any
+    points_start: Any
+    points_best: Any
+    curves_start: dict
+    curves_best: dict
+    hd_range: tuple
+    grid_points: int
+    settings: dict
+
+    @property
+    def parameters(self):
+        """One row per fitted parameter: name, symbol, start, best, stderr (scaled), 95 % interval, bounds."""
+        return _frame([{"name": p["name"], "symbol": p["symbol"], "start": p["start"], "best": p["best"],
+                        "stderr": p["stderr_scaled"], "ci95_lo": p["ci95"][0], "ci95_hi": p["ci95"][1],
+                        "lo": p["lo"], "hi": p["hi"], "at_bound": p["at_bound"]} for p in self.estimate.parameters])
+
+    @property
+    def best(self) -> dict:
+        """{parameter name: fitted value}."""
+        return {p["name"]: p["best"] for p in self.estimate.parameters}
+
+    def to_files(self, folder, plot: bool = True) -> list[str]:
+        """Write exactly the files of ``chute fit``; returns their names."""
+        from .output.compare_files import write_fit
+
+        return write_fit(Path(folder), self.case, self.fitted_case, self.data, self.estimate, self.points_start,
+                         self.points_best, self.curves_start, self.curves_best, self.hd_range, self.grid_points,
+                         self.settings, plot=plot)
+
+    def plot(self):
+        """The curves at the start and at the fitted values over the data."""
+        from .output.compare_files import _title, curves_with_data_figure, data_label
+
+        return curves_with_data_figure(self.points_best, [self.curves_start, self.curves_best], ["start", "fitted"],
+                                       _title("fit", self.case, data_label(self.data.frame)))
+
+
+def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
+        starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, hd_range=None,
+        jobs: int = 1, progress=False) -> FitResult:
+    """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
+
+    Parameters
+    ----------
+    case : Case
+    data : path or chutecli.data.DataSet
+    vary : sequence of str or str
+        Parameters to fit: ``specularity`` (φ′), ``e_w``, ``Fr`` (log scale), ``alpha``.
+    bounds : sequence of str
+        Narrower bounds, each ``"name=lo:hi"``.
+    grid : int
+        Coarse-grid points per parameter (stage 1), 0–9.
+    starts : int
+        Local least-squares runs from the best points of stage 1, 1–10.
+    max_evals : int
+        Misfit evaluations per local run.
+    residual : {"distance", "mdot"}
+    grid_points : int
+        Grid points for every traced curve.
+    hd_range : (float, float), optional
+    jobs : int
+        Parallel processes.
+
+    Raises
+    ------
+    DataError, SolverError
+    """
+    from .analysis.fit import RESIDUALS, Fitter, overrides_for, parse_vary
+    from .case import apply_overrides
+    from .errors import CaseError
+
+    case = checked_arguments("fit", case, grid_points=grid_points)
+    if residual not in RESIDUALS:
+        raise ArgumentError(f"fit: residual: must be one of {', '.join(RESIDUALS)}; got {residual!r}")
+    grid = _positive_int("fit", "grid", grid, lo=0, hi=9)
+    starts = _positive_int("fit", "starts", starts, lo=1, hi=10)
+    max_evals = _positive_int("fit", "max_evals", max_evals)
+    jobs = _positive_int("fit", "jobs", jobs)
+    if isinstance(bounds, str):
+        bounds = [bounds]
+    try:
+        params = parse_vary(vary if isinstance(vary, str) else ",".join(vary), list(bounds or ()))
+    except (ValueError, TypeError) as exc:
+        raise ArgumentError(f"fit: vary/bounds: {exc}") from None
+    ds = _data("fit", data, case)
+    if len(ds.frame) <= len(params):
+        raise ArgumentError(f"fit: data: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
+    hd = _data_hd_range("fit", hd_range, case, ds.frame["m_T_star"])
+    note = _reporter(progress)
+    with Fitter(case, ds.frame, params, hd, grid_points, jobs=jobs, residual=residual,
+                progress=lambda msg: note(f"fit: {msg}")) as fitter:
+        estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)
+        start_values = [p["start"] for p in estimate.parameters]
+        best_values = [p["best"] for p in estimate.parameters]
+        before, after = fitter.curves([start_values, best_values])
+        rows_start, rows_best = fitter.rows(start_values), fitter.rows(best_values)
+    if all(r is None for r in after.values()):
+        raise SolverError(f"no computed curve could be traced at the fitted values at θ = "
+                          f"{', '.join(f'{t:g}' for t in ds.thetas)}°; nothing written")
+    try:
+        fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
+    except CaseError:
+        raise
+    settings = {"vary": [p.name for p in params], "grid": grid, "starts": starts, "max_evals": max_evals,
+                "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step}
+    return FitResult(case=case, fitted_case=fitted_case, data=ds, estimate=estimate, points_start=rows_start,
+                     points_best=rows_best, curves_start=before, curves_best=after, hd_range=hd,
+                     grid_points=int(grid_points), settings=settings)
