@@ -16,6 +16,7 @@ each object a fully qualified dotted path in backticks.  Checked here:
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import re
@@ -112,9 +113,7 @@ def test_index_is_found_and_complete_in_shape():
 
 @pytest.mark.parametrize("label, name", PAIRS, ids=[f"{lab}-{n.rsplit('.', 1)[-1]}" for lab, n in PAIRS])
 def test_indexed_object_exists_and_cites_its_equation(label, name):
-    obj = resolve(name)
-    assert obj is not None
-    doc = inspect.getdoc(obj) or ""
+    doc = inspect.getdoc(resolve(name)) or ""  # resolve() raises if the name does not exist
     table = re.fullmatch(r"table 1: (f[1-8])", label)
     if table:
         assert re.search(rf"\b{table.group(1)}\b", doc), f"{name}: docstring does not name {table.group(1)}"
@@ -141,8 +140,7 @@ def test_every_equation_cited_in_the_model_package_is_indexed():
 
 
 def _docstrings(source: str):
-    import ast
-
+    """Every module, class and function docstring in ``source``."""
     tree = ast.parse(source)
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
