@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark suite: Newton (this package) against the paper's Picard iteration (MODEL.md §8).
+"""Benchmark suite: Newton (this package) against the paper's Picard iteration (docs/model.md §7).
 
 One command, no arguments needed::
 
@@ -147,7 +147,7 @@ def table(headers, rows, title=None, left=None):
 
 
 def mdot_picard(prm, Y, nu, u):
-    """ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY (trapezium rule; force-balance surface, no tail) — MODEL.md §6."""
+    """ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY (trapezium rule; force-balance surface, no tail) — docs/model.md §6."""
     return float(prm.A ** 1.5 * math.sqrt(prm.sin_theta) * np.trapezoid(nu * u, Y))
 
 

@@ -1,7 +1,7 @@
 """chutecli: steady, fully developed frictional–collisional granular chute flow.
 
 The model is that of Johnson, Nott & Jackson, J. Fluid Mech. 210 (1990); see
-MODEL.md.  The Python API:
+docs/model.md.  The Python API:
 
 - :func:`chutecli.solve` — one steady flow for a case → :class:`Solution`
 - :func:`chutecli.find_solutions` — every flow the scan finds at one depth

@@ -344,7 +344,7 @@ def find_solutions(case, *, theta_deg=None, H_over_d=None, grid_points=None, sca
 
 def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
           initial: Solution | None = None, scan=None) -> Solution:
-    """Solve one steady, fully developed chute flow (MODEL.md §5).
+    """Solve one steady, fully developed chute flow (docs/model.md §4).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Case files: one chute problem described in TOML, validated into frozen dataclasses.
 
-A case names the material (paper table 2, MODEL.md §2), the base, the model
+A case names the material (paper table 2, docs/model.md §2), the base, the model
 variant, the flow (θ and H/d), the numerics, the output and an optional sweep.
 Dimensional inputs are CGS, as in the paper; the unit is part of every key name
 (``diameter_cm``), and a few keys accept an SI spelling (``diameter_mm``) that is
@@ -69,7 +69,7 @@ FREE_SURFACE_CONDITIONS: tuple[str, ...] = ("force-balance", "asymptotic")
 START_STRATEGIES: tuple[str, ...] = ("loose", "dense")
 SOLVER_METHODS: tuple[str, ...] = ("newton", "picard")
 
-#: Bases of paper table 2 (MODEL.md §2): δ [deg], e_w, φ′.
+#: Bases of paper table 2 (docs/model.md §2): δ [deg], e_w, φ′.
 BASE_PRESETS: dict[str, dict[str, float]] = {
     "smooth-aluminium": {
         "wall_friction_angle_deg": 12.3,
@@ -83,7 +83,7 @@ BASE_PRESETS: dict[str, dict[str, float]] = {
     },
 }
 
-#: The glass beads of paper table 2 (MODEL.md §2), in CGS units.
+#: The glass beads of paper table 2 (docs/model.md §2), in CGS units.
 MATERIAL_PRESETS: dict[str, dict[str, float]] = {
     "jnj1990-glass-beads": {
         "diameter_cm": 0.10,
@@ -137,7 +137,7 @@ MAX_CASE_FILE_BYTES = 1 << 20
 
 @dataclass(frozen=True)
 class Material:
-    """The granular material (paper table 2; MODEL.md §2).
+    """The granular material (paper table 2; docs/model.md §2).
 
     Attributes
     ----------
@@ -182,7 +182,7 @@ class Material:
 
 @dataclass(frozen=True)
 class Base:
-    """The chute base (paper table 2; MODEL.md §2).
+    """The chute base (paper table 2; docs/model.md §2).
 
     Attributes
     ----------
@@ -205,7 +205,7 @@ class Base:
 
 @dataclass(frozen=True)
 class ModelOptions:
-    """Which variant of the equations to solve (MODEL.md §4–§5).
+    """Which variant of the equations to solve (docs/model.md §3–§4).
 
     Attributes
     ----------

@@ -22,7 +22,7 @@ depth_over_d      measured depth H/d, optional
 source            free text, e.g. "synthetic" (kept and written back out)
 ================  =========================================================
 
-Dimensional columns are converted with the case's material (MODEL.md §6):
+Dimensional columns are converted with the case's material (docs/model.md §6):
 m_T* = m_T/(ρp d), ṁ* = ṁ/(ρp d √(g d)), with d [cm → m], ρp [g/cm³ → kg/m³]
 and g [cm/s² → m/s²].
 
@@ -48,7 +48,7 @@ import pandas as pd
 
 from .errors import DataError
 
-#: Default relative uncertainty of m_T* and ṁ* (the paper's ±5 %, MODEL.md §9).
+#: Default relative uncertainty of m_T* and ṁ* (the paper's ±5 %, docs/model.md §9).
 DEFAULT_REL_ERROR = 0.05
 #: Default relative uncertainty of a measured velocity (the paper's ±10 %).
 DEFAULT_REL_ERROR_VELOCITY = 0.10

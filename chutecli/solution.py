@@ -11,7 +11,7 @@ from .model import free_surface
 from .model.parameters import FlowParameters
 from .numerics import discretisation as ds
 
-#: Regime labels, from loosest to most rigid (MODEL.md §7).
+#: Regime labels, from loosest to most rigid (docs/model.md §9).
 REGIMES = ("loose, collisional", "dense, sheared", "block on shear layer", "sliding block")
 
 
@@ -20,7 +20,7 @@ def locked_length(x, Y):
 
     ``x`` = Σ − N_f* sinφ/B at the nodes: negative where the frictional shear
     the grains can carry exceeds the driving stress, i.e. where the material
-    is locked (MODEL.md §5).
+    is locked (docs/model.md §4).
     """
     x0, x1 = x[:-1], x[1:]
     h = np.diff(Y)
@@ -55,7 +55,7 @@ def classify_regime(locked_fraction, frictional_share):
 class Solution:
     """One converged steady, fully developed chute flow.
 
-    All fields are in the paper's dimensionless variables (MODEL.md §3, §6)
+    All fields are in the paper's dimensionless variables (docs/model.md §3, §6)
     unless the name says otherwise.
 
     Attributes
@@ -110,7 +110,7 @@ class Solution:
     n_solutions_found: int = 0
     state: np.ndarray | None = field(default=None, repr=False)
 
-    # --- headline numbers (MODEL.md §6) -----------------------------------
+    # --- headline numbers (docs/model.md §6) -----------------------------------
     def to_dataframe(self):
         """profile.csv as a pandas DataFrame: one row per grid point (and tail point), columns and units as
         :data:`chutecli.output.tables.PROFILE_COLUMNS`."""
@@ -225,7 +225,7 @@ class Solution:
     def regime(self) -> str:
         return classify_regime(self.locked_fraction, self.frictional_share)
 
-    # --- profiles in the units users plot (MODEL.md §6) ---------------------
+    # --- profiles in the units users plot (docs/model.md §6) ---------------------
     @property
     def y_over_d(self) -> np.ndarray:
         return self.H_over_d * self.Y
@@ -244,7 +244,7 @@ class Solution:
     def grid_points(self) -> int:
         return int(self.Y.size)
 
-    # --- above the matching height (asymptotic free surface, MODEL.md §5) ----
+    # --- above the matching height (asymptotic free surface, docs/model.md §4) ----
     @property
     def has_tail(self) -> bool:
         return self.parameters.free_surface == "asymptotic"

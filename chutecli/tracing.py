@@ -1,4 +1,4 @@
-"""Trace the ṁ*–m_T* curves of one inclination through folds (MODEL.md §6–§7).
+"""Trace the ṁ*–m_T* curves of one inclination through folds (docs/model.md §6–§9).
 
 The paper stepped H/d and re-converged, so it could not follow a curve round a
 fold and could miss separate branches.  Here, for each inclination:

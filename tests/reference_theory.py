@@ -1,6 +1,6 @@
 """The paper's dimensional kinetic theory in CGS, written independently of chutecli.
 
-Lun et al. (1984) as modified by Johnson, Nott & Jackson (1990), MODEL.md §2–§5.
+Lun et al. (1984) as modified by Johnson, Nott & Jackson (1990), docs/model.md §2–§4.
 Shared by the tests that check chutecli's dimensionless functions and the
 balances of its converged solutions.  Nothing here imports chutecli's formulas.
 """
@@ -14,7 +14,7 @@ import numpy as np
 from chutecli.model.parameters import make_flow_parameters
 
 # ---------------------------------------------------------------------------
-# Material constants, MODEL.md §2 (paper table 2, glass beads), CGS units
+# Material constants, docs/model.md §2 (paper table 2, glass beads), CGS units
 # ---------------------------------------------------------------------------
 D_CM = 0.10  # particle diameter d [cm]
 RHO_P = 2.90  # particle density ρp [g/cm³]
@@ -46,7 +46,7 @@ def eta_of(e_p):
 
 
 # ---------------------------------------------------------------------------
-# The test's own dimensional kinetic theory (MODEL.md §2–§5), CGS
+# The test's own dimensional kinetic theory (docs/model.md §2–§4), CGS
 # ---------------------------------------------------------------------------
 def g0_ref(nu):
     """(2.16): g0 = 1/(1 − (ν/ν0)^⅓); principal complex power so complex-step works."""
@@ -123,7 +123,7 @@ def n_f_ref(nu):
 
 
 class Scales:
-    """The scalings of MODEL.md §3 for a given inclination θ and depth H (CGS)."""
+    """The scalings of docs/model.md §3 for a given inclination θ and depth H (CGS)."""
 
     def __init__(self, theta_deg=16.0, H_cm=2.0):
         th = math.radians(theta_deg)

@@ -1,7 +1,7 @@
 """Case files: loading, validation messages, overrides, round trips.
 
 Expected material and base values are those of Johnson, Nott & Jackson (1990),
-table 2, as transcribed in MODEL.md §2.
+table 2, as transcribed in docs/model.md §2.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from chutecli.case import (
 REPO = Path(__file__).resolve().parents[1]
 CASES = REPO / "cases"
 
-# Paper table 2 (MODEL.md §2), glass beads; CGS.
+# Paper table 2 (docs/model.md §2), glass beads; CGS.
 TABLE2_MATERIAL = Material(
     diameter_cm=0.10,
     particle_density_g_cm3=2.90,

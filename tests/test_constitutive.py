@@ -2,11 +2,11 @@
 
 The code under test (``chutecli.model.constitutive``, ``chutecli.model.equations``)
 works with the dimensionless functions f1…f8 of JNJ table 1 (Johnson, Nott &
-Jackson, J. Fluid Mech. 210 (1990) 501–535; MODEL.md §4).  This file does NOT
+Jackson, J. Fluid Mech. 210 (1990) 501–535; docs/model.md §3).  This file does NOT
 re-use those formulas.  Instead it evaluates the paper's DIMENSIONAL expressions
-(Lun et al. 1984 as modified by JNJ, MODEL.md §2–§5) in CGS units, as functions of
+(Lun et al. 1984 as modified by JNJ, docs/model.md §2–§4) in CGS units, as functions of
 ν and the grain temperature T [cm²/s²], and makes them dimensionless by hand
-with the scalings of MODEL.md §3 (3.9)–(3.10):
+with the scalings of docs/model.md §3 (3.9)–(3.10):
 
     Y = y/H,  u* = u/(g H sinθ)^½,  T* = T/(g d cosθ),
     stresses over ρp g d cosθ,  A = H/d,  B = tanθ,  C = 1 − e_w²,  D = φ′.
@@ -165,7 +165,7 @@ def test_vectorised_arrays_match_scalars():
 
 
 # ---------------------------------------------------------------------------
-# 2. Dilute limits ν → 0 (MODEL.md §5)
+# 2. Dilute limits ν → 0 (docs/model.md §4)
 # ---------------------------------------------------------------------------
 def beta_own(eta):
     # μ/(ρp d √T) with g0 → 1 and every ν-term → 0: bracket → 1/(η(2−η)).
@@ -380,7 +380,7 @@ def test_base_energy_flux_dimensional(nu, T, base, u_star):
 def test_surface_normal_stress_top_monolayer(nu, theta_deg):
     # (3.7)–(3.8): weight per unit area of the top monolayer.  Particles per unit
     # area ≈ (ν/ν0)^{2/3}/d² (one per d² at close packing), each of weight
-    # (π/6) d³ ρp g cosθ normal to the base.  MODEL.md §5 notes that the text's
+    # (π/6) d³ ρp g cosθ normal to the base.  docs/model.md §4 notes that the text's
     # exponents are garbled (1/6 and a factor ½π); the form re-derived from
     # (2.10)–(2.11) is Σ_top = (π/6)(ν/ν0)^{2/3}, which is what this checks.
     s = Scales(theta_deg)

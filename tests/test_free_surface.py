@@ -1,4 +1,4 @@
-"""The asymptotic free surface (paper §5, MODEL.md §5 "alternative").
+"""The asymptotic free surface (paper §5, docs/model.md §4 "alternative").
 
 Matching at the height H to the low-density asymptote (5.4)–(5.6) instead of
 imposing a sharp surface.  Checks: validation, the exact tail integrals,
@@ -66,7 +66,7 @@ def test_tail_totals_are_the_exact_integrals_of_the_asymptote(asym):
 def test_the_asymptote_solves_the_full_equations_to_leading_order(asym):
     """Residuals of the full (3.11), (3.12), (3.3) on the tail profile, as ν⁰ → 0.
 
-    MODEL.md says they decrease like ν⁰².  Measured: (3.11) as ν⁰^2.0 and (3.3)
+    docs/model.md says they decrease like ν⁰².  Measured: (3.11) as ν⁰^2.0 and (3.3)
     as ν⁰^2.3, but (3.12) only as ν⁰^{4/3}.  Derivation: g0 = 1/(1 − (ν/ν0)^⅓),
     so f2 = β(1 − (ν/ν0)^⅓ + …) and f3 = γ(1 − (ν/ν0)^⅓ + …): the asymptote,
     built with the limits β and γ, is wrong in its shear stress (size ν⁰) by a

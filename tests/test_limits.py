@@ -99,7 +99,7 @@ def test_model_variants_converge_and_differ(smooth_case, overrides):
     key, value = overrides[0].removeprefix("model.").split("=")
     assert variant.converged and variant.model[key] is (value == "true")
     if overrides == ["model.f4=true"]:
-        # MODEL.md §4: f4 changes a loose, fast flow by a few per cent, not < 1 %
+        # docs/model.md §3: f4 changes a loose, fast flow by a few per cent, not < 1 %
         assert 0.01 < rel < 0.1
     else:
         assert rel > 0.5  # dropping the kinetic pressure changes this loose flow completely
@@ -118,7 +118,7 @@ def test_several_solutions_at_one_depth_are_distinct_and_ordered(rough_case):
     assert loose.n_solutions_found == dense.n_solutions_found == 3
 
 
-# Cold starts across the paper's range (MODEL.md §9): smooth 12°–18°, rough
+# Cold starts across the paper's range (docs/model.md §9): smooth 12°–18°, rough
 # 17°–21°, H/d 1–60.  A sample runs by default, the full grid with -m slow.
 SAMPLE = [("smooth", 15.0, 1.0), ("smooth", 17.0, 60.0), ("smooth", 18.0, 40.0), ("rough", 17.0, 60.0),
           ("rough", 20.0, 5.0), ("rough", 21.0, 20.0)]

@@ -1,7 +1,7 @@
-"""The paper's Picard scheme (chutecli/numerics/picard.py, MODEL.md §8) against Newton.
+"""The paper's Picard scheme (chutecli/numerics/picard.py, docs/model.md §7) against Newton.
 
 Why the two discrete solutions differ.  Both solvers solve the equations of
-MODEL.md §5 on the same N equally spaced points, but they discretise them
+docs/model.md §4 on the same N equally spaced points, but they discretise them
 differently: Newton's box scheme (numerics/discretisation.py) applies the
 midpoint rule to a first-order system in (u*, ln T*, G = F/T*^{3/2}, Σ, z),
 with geometric-mean midpoint temperatures and the locking kink integrated
@@ -39,7 +39,7 @@ LONG_MAXITER = 200_000
 
 
 def quantities(prm, Y, nu, u):
-    """(m_T*, ṁ*) by the trapezium rule, MODEL.md §6."""
+    """(m_T*, ṁ*) by the trapezium rule, docs/model.md §6."""
     return np.array([prm.A * np.trapezoid(nu, Y),
                      prm.A ** 1.5 * np.sqrt(prm.sin_theta) * np.trapezoid(nu * u, Y)])
 

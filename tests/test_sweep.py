@@ -1,4 +1,4 @@
-"""The sweep engine against the paper's findings (MODEL.md §7) and itself.
+"""The sweep engine against the paper's findings (docs/model.md §9) and itself.
 
 Each claim of the paper is tested as the tool finds it.  Where the tool finds
 something else, the test asserts what it finds and says so (the issue note

@@ -1,6 +1,6 @@
 """How far a converged solution is from the grid-converged one (Richardson).
 
-The box scheme is second order (MODEL.md §8; observed order 2.00 ± 0.02 in
+The box scheme is second order (docs/model.md §7; observed order 2.00 ± 0.02 in
 ``tests/test_convergence.py``), on uniform grids and on the clustered grids
 of the asymptotic surface alike (every cell shrinks in proportion to
 1/(n − 1), :func:`chutecli.api.clustered_grid`).  A quantity computed with n
@@ -37,7 +37,7 @@ QUANTITIES = {
     "T_star_top": lambda s: float(s.T_star[-1]),
 }
 
-#: Order of the discretisation (box scheme, MODEL.md §8).
+#: Order of the discretisation (box scheme, docs/model.md §7).
 ORDER = 2
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from ..tracing import SEED_DEPTHS
 
 #: ν̄ below which no traced flow is expected: the upper end of the H/d range is
-#: 2.5 max(m_T*)/0.3 (MODEL.md §6, m_T* = (H/d) ν̄).
+#: 2.5 max(m_T*)/0.3 (docs/model.md §6, m_T* = (H/d) ν̄).
 LOOSEST_MEAN_NU = 0.3
 
 

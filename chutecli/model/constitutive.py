@@ -2,11 +2,11 @@
 
 Every function here is a pure function of the solids volume fraction ``nu`` (and
 of the material constants), taken from table 1 of Johnson, Nott & Jackson (1990)
-as corrected in MODEL.md §4.  They accept real or complex numpy arrays: the
+as corrected in docs/model.md §3.  They accept real or complex numpy arrays: the
 solver differentiates the residual by the complex-step method, so nothing here
 may branch on the imaginary part (comparisons use ``.real``).
 
-The dimensional quantities they stand for (MODEL.md §3–§4, paper (2.12)–(2.18)):
+The dimensional quantities they stand for (docs/model.md §3, paper (2.12)–(2.18)):
 
 ======================  ===================================  =======================
 quantity                dimensional form                     dimensionless function
@@ -88,7 +88,7 @@ def pressure_function(nu, eta, nu0, kinetic_pressure=True, g0=None):
 
     Notes
     -----
-    Table 1 of [1]; MODEL.md §4.
+    Table 1 of [1]; docs/model.md §3.
     """
     g0 = radial_distribution(nu, nu0) if g0 is None else g0
     collisional = 4.0 * eta * nu * nu * g0
@@ -106,7 +106,7 @@ def viscosity_function(nu, eta, nu0, alpha, g0=None):
     Notes
     -----
     Table 1 of [1] with the factor 8/5 re-derived from (2.12) (the available
-    text shows 8/8); MODEL.md §4.  ``alpha`` is the anisotropy constant α.
+    text shows 8/8); docs/model.md §3.  ``alpha`` is the anisotropy constant α.
     ``g0`` may be passed when already computed (it is the costly part).
     """
     g0 = radial_distribution(nu, nu0) if g0 is None else g0
@@ -127,7 +127,7 @@ def conductivity_function(nu, eta, nu0, g0=None):
 
     Notes
     -----
-    Table 1 of [1]; MODEL.md §4.
+    Table 1 of [1]; docs/model.md §3.
     """
     g0 = radial_distribution(nu, nu0) if g0 is None else g0
     bracket = (1.0 / g0 + 2.4 * eta * nu) * (1.0 + 2.4 * eta * eta * (4.0 * eta - 3.0) * nu * g0)
@@ -145,7 +145,7 @@ def density_gradient_conductivity_function(nu, eta, nu0):
 
     Notes
     -----
-    Table 1 of [1]; MODEL.md §4.  The paper sets f4 = 0 in most computations.
+    Table 1 of [1]; docs/model.md §3.  The paper sets f4 = 0 in most computations.
     """
     g0 = radial_distribution(nu, nu0)
     dg0 = radial_distribution_derivative(nu, nu0)
@@ -211,7 +211,7 @@ def frictional_normal_stress(nu, fr, nu_min, nu0, n, p):
     return np.where(on, fr * safe**p / (nu0 - nu) ** n, 0.0 * nu)
 
 
-# Low-density limits used by the asymptotic free surface (MODEL.md §5).
+# Low-density limits used by the asymptotic free surface (docs/model.md §4).
 def viscosity_dilute_limit(eta, alpha):
     """β = lim_{ν→0} f2 = ⅓(2+α)(5√π/96)/(η(2−η))."""
     return (2.0 + alpha) / 3.0 * (5.0 * SQRT_PI / 96.0) / (eta * (2.0 - eta))

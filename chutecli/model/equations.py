@@ -1,4 +1,4 @@
-"""The equations of fully developed chute flow, MODEL.md §5, as local functions.
+"""The equations of fully developed chute flow, docs/model.md §4, as local functions.
 
 Each function evaluates one term of the dimensionless equations (3.3), (3.5),
 (3.7), (3.11)–(3.13) at given local values.  They are pure, vectorised and
@@ -10,7 +10,7 @@ same equations.
 Notation: Σ is the total normal stress (= total shear stress / B) in units of
 ρp g d cosθ; T is T* = T/(g d cosθ); u is u* = u/(g H sinθ)^½; Y = y/H.
 
-Locking (MODEL.md §5) is expressed through :func:`smooth_positive_part`: the
+Locking (docs/model.md §4) is expressed through :func:`smooth_positive_part`: the
 collisional shear stress (over B) is max(0, Σ − N_f* sinφ/B).
 """
 

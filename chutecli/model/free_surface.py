@@ -1,4 +1,4 @@
-"""Conditions at the top of the computed layer (MODEL.md §5).
+"""Conditions at the top of the computed layer (docs/model.md §4).
 
 A free-surface condition is one object here and one value of the case key
 ``model.free_surface``.  It supplies:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class FlowParameters:
-    """Everything the dimensionless equations of MODEL.md §5 depend on.
+    """Everything the dimensionless equations of docs/model.md §4 depend on.
 
     Attributes
     ----------

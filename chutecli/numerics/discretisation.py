@@ -1,4 +1,4 @@
-"""Second-order box discretisation of the chute equations (MODEL.md §5).
+"""Second-order box discretisation of the chute equations (docs/model.md §4).
 
 Unknowns at each of N grid nodes Y_0 = 0 < … < Y_{N−1} = 1 (five per node,
 interleaved so that the Jacobian is banded):

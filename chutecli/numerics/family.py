@@ -52,7 +52,7 @@ class ChuteFamily:
         return self._field_scale + self._is_depth_scaled / (A * A)
 
     def functionals(self, x, p):
-        """m_T* and ṁ* (MODEL.md §6), complex-safe for directional derivatives."""
+        """m_T* and ṁ* (docs/model.md §6), complex-safe for directional derivatives."""
         u, lnT, G, Sigma, z = ds.split(x)
         nu = eq.volume_fraction_from_logit(z, self.prm.nu0)
         A = np.exp(p)

@@ -1,4 +1,4 @@
-"""The paper's own numerical method: under-relaxed Picard iteration (MODEL.md §8).
+"""The paper's own numerical method: under-relaxed Picard iteration (docs/model.md §7).
 
 Johnson, Nott & Jackson (1990, §3) integrate the momentum balances to
 (3.11)–(3.12), guess u*(Y) and T*(Y), get ν from (3.11), linearise, discretise
@@ -321,7 +321,7 @@ def _relative_change(new, old, floor):
 def picard_solve(prm: FlowParameters, grid: ds.Grid, u0, T0, relaxation=PICARD_DEFAULTS["relaxation"],
                  tol=PICARD_DEFAULTS["tol"], maxiter=PICARD_DEFAULTS["maxiter"],
                  callback: Callable | None = None) -> PicardResult:
-    """The paper's under-relaxed Picard iteration (MODEL.md §8) from (u0, T0).
+    """The paper's under-relaxed Picard iteration (docs/model.md §7) from (u0, T0).
 
     Parameters
     ----------

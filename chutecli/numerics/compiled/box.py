@@ -6,7 +6,7 @@ Jacobian ∂F/∂x in LAPACK storage and ∂F/∂(ln A) — the derivative with 
 to the continuation parameter p = ln(H/d) of :mod:`chutecli.numerics.family`.
 
 The derivative is the chain rule through the few local quantities the
-equations are made of (MODEL.md §5): at each node ν(z), T* = e^{ln T*},
+equations are made of (docs/model.md §4): at each node ν(z), T* = e^{ln T*},
 f1, N_f* and the lock margin x = Σ − N_f* sinφ/B; at each cell midpoint
 f2, f3, f5 (and f4) of ν_m, T_m and the cell moments ⟨max(0, x)⟩,
 ⟨max(0, x)²⟩.  The ν-derivatives of the constitutive functions and of the
@@ -305,7 +305,7 @@ def _top_rows(x, prm, jacobian):
 #: Scalar functions are inlined into the kernel, and numba keys its on-disk cache
 #: on this file alone: this digest of scalar.py (checked by tests/test_compiled.py)
 #: makes this file change, and so the cache go stale, whenever scalar.py does.
-SCALAR_SOURCE_SHA256 = "a46b60e17e488e76bcea034bb59a6b92b9a30f58915ebedceae4737e19b7ee6c"
+SCALAR_SOURCE_SHA256 = "d1c4085dcc59bf9934ff0f5a927b777a30ba8a113a1486c4bcde235dd65bfd17"
 
 _EMPTY1 = np.empty(0)
 _EMPTY2 = np.empty((0, 0))

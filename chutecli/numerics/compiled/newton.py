@@ -34,7 +34,7 @@ LOWER = UPPER
 #: three files (band.py, box.py, scalar.py, in that order; checked by
 #: tests/test_compiled.py) makes this file change, and so the cache go stale,
 #: whenever one of them does.
-CALLEE_SOURCES_SHA256 = "d7945011b043f387f334d105ce003359913b919bc19ef7e302336394b5a196af"
+CALLEE_SOURCES_SHA256 = "2816b86c4ca4b038dd0bd218c01e8849b439579f912b1f53e5e08d983da65c7e"
 
 # Outcomes of newton_box (the wrapper turns them into NewtonResult messages).
 CONVERGED = 0

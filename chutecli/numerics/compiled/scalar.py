@@ -2,7 +2,7 @@
 
 Each function here is the one-value form of its namesake in
 :mod:`chutecli.model.constitutive` / :mod:`chutecli.model.equations` (the
-reference, documented there with its equation number; MODEL.md §4–§5).  They
+reference, documented there with its equation number; docs/model.md §3–§4).  They
 are generic in the number type: called with float64 they give the value, with
 complex128 at ν + i·h the complex step gives dν-derivatives to round-off.
 ``tests/test_compiled.py`` checks every one against the numpy reference.
@@ -93,7 +93,7 @@ def pressure_derivative(nu, P):
 
 @jit(inline="always")
 def viscosity(nu, g0, P):
-    """f2, table 1 with the factor 8/5 (MODEL.md §4)."""
+    """f2, table 1 with the factor 8/5 (docs/model.md §3)."""
     eta = P[ETA]
     br = (1.0 + 1.6 * eta * nu * g0) * (1.0 + 1.6 * eta * (3.0 * eta - 2.0) * nu * g0)
     br = br / (eta * (2.0 - eta) * g0) + 768.0 * eta * nu * nu * g0 / (25.0 * math.pi)

@@ -31,7 +31,7 @@ from . import scalar as s
 #: Scalar functions are inlined into the kernels, and numba keys its on-disk cache
 #: on this file alone: this digest of scalar.py (checked by tests/test_compiled.py)
 #: makes this file change, and so the cache go stale, whenever scalar.py does.
-SCALAR_SOURCE_SHA256 = "a46b60e17e488e76bcea034bb59a6b92b9a30f58915ebedceae4737e19b7ee6c"
+SCALAR_SOURCE_SHA256 = "d1c4085dcc59bf9934ff0f5a927b777a30ba8a113a1486c4bcde235dd65bfd17"
 
 #: Limits of the "bad" rule (kept equal to the numpy code in shooting.scan).
 Z_MAX = 50.0
