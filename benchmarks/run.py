@@ -52,6 +52,7 @@ CASES = ROOT / "cases"
 import chutecli  # noqa: E402
 from chutecli.output.files import _jsonable  # noqa: E402  (the JSON conventions of every output)
 from chutecli import api  # noqa: E402
+from chutecli.analysis import accuracy  # noqa: E402
 from chutecli.analysis.branches import stability_from_slopes  # noqa: E402
 from chutecli.model import equations as eq  # noqa: E402
 from chutecli.numerics import compiled  # noqa: E402
@@ -279,7 +280,7 @@ def section0(opts):
 
     for label, c in (("", case), (", asymptotic surface", apply_overrides(case, ["model.free_surface=asymptotic"]))):
         sol = chutecli.solve(c)
-        ts, est = time_repeats(lambda: api.discretisation_error(c, sol), opts.newton_repeats)
+        ts, est = time_repeats(lambda: accuracy.discretisation_error(c, sol), opts.newton_repeats)
         key = "grid_error_estimate" + ("_asymptotic" if label else "")
         res[key] = {**stats(ts), "grid_points": sol.grid_points,
                     "mdot_star_error": est.errors.get("mdot_star"), "reason": est.reason}

@@ -1,14 +1,19 @@
 """chutecli: steady, fully developed frictional–collisional granular chute flow.
 
 The model is that of Johnson, Nott & Jackson, J. Fluid Mech. 210 (1990); see
-docs/model.md.  The Python API:
+docs/model.md.  The Python API (one function per ``chute`` command):
 
 - :func:`chutecli.solve` — one steady flow for a case → :class:`Solution`
-- :func:`chutecli.find_solutions` — every flow the scan finds at one depth
-- :func:`chutecli.load_case`, :func:`chutecli.default_case` — case files
+- :func:`chutecli.find_solutions` — every flow the surface scan finds at one depth
+- :func:`chutecli.states` — every state on the traced curves at a depth or a feed (``chute solve --all``)
+- :func:`chutecli.sweep` — the curves of each inclination, folds and jumps (``chute sweep``)
+- :func:`chutecli.profiles` — solutions at several depths (``chute profiles``)
+- :func:`chutecli.compare`, :func:`chutecli.fit` — against measurements (``chute compare``, ``chute fit``)
+- :func:`chutecli.load_case`, :func:`chutecli.default_case`, :func:`chutecli.presets` — cases
+- :class:`chutecli.ChuteError` and its subclasses — every error raised on purpose
 """
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402,F401
 
 from .api import find_solutions, solve  # noqa: E402
 from .case import default_case, load_case, presets  # noqa: E402

@@ -23,8 +23,9 @@ from rich.markup import escape
 from rich.table import Table
 from typer.core import TyperGroup
 
-from . import __version__
-from .api import NOT_FOR_PICARD, discretisation_error, no_steady_state_hint, solve as solve_case
+from ._version import __version__
+from .analysis.accuracy import NOT_FOR_PICARD, discretisation_error
+from .api import no_steady_state_hint, solve as solve_case
 from .case import (GRID_POINTS_RANGE, H_OVER_D_RANGE, SOLVER_METHODS, START_STRATEGIES, CaseError, apply_overrides,
                    default_case, load_case)
 from .errors import OutputError, SolverError, one_line

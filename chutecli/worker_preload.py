@@ -25,7 +25,7 @@ try:
     import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of api._refine_root)
     import scipy.optimize  # noqa: F401  (brentq: same)
 
-    from . import cli, tracing  # noqa: F401  (cli: the workers import the `chute` script as their __main__)
+    from . import tracing, workflows  # noqa: F401  (what a worker runs, and the API that submits it)
 except Exception:  # noqa: BLE001
     pass
 

@@ -30,7 +30,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .api import checked_arguments, discretisation_error, solve
+from .analysis.accuracy import discretisation_error
+from .api import checked_arguments, solve
 from .case import H_OVER_D_RANGE, Case, parse_theta_values
 from .errors import ArgumentError, ArgumentTypeError, SolverError
 

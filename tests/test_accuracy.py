@@ -15,7 +15,7 @@ import pytest
 
 import chutecli
 from chutecli.analysis.accuracy import QUANTITIES, grid_error
-from chutecli.api import discretisation_error
+from chutecli.analysis.accuracy import discretisation_error
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics.family import ChuteFamily

@@ -134,7 +134,7 @@ def test_an_unavailable_grid_error_says_why(tmp_path):
 def test_profiles_report_each_grid_error(tmp_path):
     """chute profiles: one estimate per depth, the same as chute solve's at that depth; the
     thick block (H/d = 60, T*(1) 2.9 % off, see above) gets its warning."""
-    from chutecli.api import discretisation_error
+    from chutecli.analysis.accuracy import discretisation_error
     from chutecli.cli import GRID_ERROR_WARN
 
     result = invoke(["profiles", SMOOTH, "--hd", "5,60", "--out", tmp_path / "o"])

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..numerics import discretisation as ds
 from ..numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
+from ..api import _problem, clustered_grid
 from ..solution import Solution, solution_from_state
 
 #: The quantities whose error is estimated: summary.json name → value of a Solution.
@@ -117,3 +118,40 @@ def grid_error(sol: Solution, coarse: ds.Grid, ratio: float, grid_points: int,
         fine, rough = value(sol), value(c)
         errors[name] = float((rough - fine) / factor / fine) if fine != 0 else float("nan")
     return GridErrorEstimate(int(grid_points), n_c, errors)
+
+
+#: Why a `method = "picard"` solution has no grid-error estimate.
+NOT_FOR_PICARD = "not estimated for method picard"
+
+
+def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
+    """Estimated grid error of a solution of ``case`` (:mod:`chutecli.analysis.accuracy`).
+
+    The coarse grid is of the solve's own family with (n + 1)/2 points
+    (uniform, or :func:`clustered_grid` under the asymptotic surface), and the
+    coarse solve uses the case's Newton options (tolerance, lock smoothing).
+    ``grid_points``: the n the solve was given (default: the case's).
+    ``traced``: ``sol`` is a state found on a traced curve
+    (:func:`chutecli.tracing.states_at_depth`, ``states_at_feed``), whose grid is
+    the trace's (:func:`chutecli.tracing.trace_grid`), not the solve's.
+    Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`; where
+    none can be made (a Picard solution, whose scheme the coarse Newton solve
+    does not discretise; too few points; no coarse solution) it says why.
+    """
+    n = int(grid_points or case.numerics.grid_points)
+    if case.numerics.method == "picard" and not traced:  # traced states are Newton's, whatever the method
+        return unavailable(n, NOT_FOR_PICARD)
+    n_c = (n + 1) // 2
+    if n_c < 3:
+        return unavailable(n, f"too few grid points ({n}) for a coarser grid")
+    prm = sol.parameters
+    ratio = (n - 1) / (n_c - 1)
+    if traced:
+        from ..tracing import trace_grid
+
+        coarse = trace_grid(case, n_c, ratio)
+    elif prm.free_surface == "asymptotic":
+        coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)
+    else:
+        coarse = ds.Grid.uniform(n_c)
+    return grid_error(sol, coarse, ratio, n, _problem(case, prm, n).options, n_c)

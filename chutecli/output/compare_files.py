@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__
+from .._version import __version__
 from ..analysis.compare import METRIC_NOTES, POINT_COLUMNS, POINT_NOTES, branch_curves
 from .files import staged_directory, to_json, write_atomic
 

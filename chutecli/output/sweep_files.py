@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from .files import staged_directory, to_json, write_atomic
 
 CURVE_COLUMNS = ["theta_deg", "branch", "s", "H_over_d", "m_T_star", "mdot_star", "nu_mean", "u_slip_star",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .. import __version__
+from .._version import __version__
 from ..solution import Solution
 
 REFERENCE = (
