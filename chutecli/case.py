@@ -20,6 +20,7 @@ import dataclasses
 import difflib
 import math
 import numbers
+import re
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
 from fractions import Fraction
@@ -304,6 +305,21 @@ class Sweep:
 
 
 @dataclass(frozen=True)
+class Parallel:
+    """Where parallel work runs.
+
+    Attributes
+    ----------
+    scheduler : str
+        Address of a dask.distributed scheduler (``"tcp://host:8786"``) for
+        ``sweep``, ``compare`` and ``fit``; empty: local processes (``--jobs``).
+        ``--scheduler`` and ``$CHUTECLI_SCHEDULER`` are the other ways to give it.
+    """
+
+    scheduler: str = ""
+
+
+@dataclass(frozen=True)
 class Case:
     """A fully resolved and validated chute problem.
 
@@ -329,6 +345,7 @@ class Case:
     numerics: Numerics
     output: Output
     sweep: Sweep
+    parallel: Parallel = field(default_factory=Parallel)
 
     def flow_parameters(
         self, theta_deg: float | None = None, H_over_d: float | None = None
@@ -586,6 +603,12 @@ def _one_of(allowed: Callable[[], tuple[str, ...]]) -> Callable[[str], str | Non
     return check
 
 
+def _scheduler_address(x: str) -> str | None:
+    if not x or re.match(r"^(tcp|tls|inproc|ucx|ws|wss)://[^\s]+$", x):
+        return None
+    return "must be empty or a dask scheduler address such as 'tcp://127.0.0.1:8786'"
+
+
 def _not_empty(x: str) -> str | None:
     return None if x.strip() else "must not be empty"
 
@@ -783,6 +806,12 @@ _SECTIONS: dict[str, _Section] = {
             "H_over_d_max": _Key("number", 60.0, _depth),
         },
         cross_checks=(_depth_range_ordered,),
+    ),
+    "parallel": _Section(
+        Parallel,
+        {
+            "scheduler": _Key("string", "", _scheduler_address),
+        },
     ),
 }
 

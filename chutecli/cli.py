@@ -28,7 +28,7 @@ from .analysis.accuracy import NOT_FOR_PICARD, discretisation_error
 from .api import no_steady_state_hint, solve as solve_case
 from .case import (GRID_POINTS_RANGE, H_OVER_D_RANGE, SOLVER_METHODS, START_STRATEGIES, CaseError, apply_overrides,
                    default_case, load_case)
-from .errors import OutputError, SolverError, one_line
+from .errors import ChuteError, OutputError, SolverError, one_line
 
 try:  # Typer ≥ 0.20 carries its own copy of click
     from typer._click.exceptions import ClickException, UsageError
@@ -120,6 +120,11 @@ ThetaOpt = Annotated[Optional[float], typer.Option("--theta", help="Inclination 
                                                    show_default=False)]
 DepthOpt = Annotated[Optional[float], typer.Option("--hd", help="Depth H/d in particle diameters; overrides flow.H_over_d.",
                                                    show_default=False)]
+SchedulerOpt = Annotated[Optional[str], typer.Option(
+    "--scheduler", metavar="ADDRESS",
+    help="Run the work on a dask.distributed cluster (e.g. tcp://127.0.0.1:8786; start one with `dask scheduler` "
+         "and `dask worker ADDRESS`). Default: [parallel] scheduler of the case, then $CHUTECLI_SCHEDULER, else "
+         "local processes (--jobs).", show_default=False)]
 OutOpt = Annotated[Optional[Path], typer.Option("--out", help="Output folder. Default: ./chute-out/<case-name>/.",
                                                 show_default=False)]
 
@@ -489,6 +494,7 @@ def sweep(
         "--compare-free-surface",
         help="Also sweep with the other free-surface condition (force-balance <-> asymptotic) and draw both "
              "in curves-compare.png; its files go to compare-<condition>/.")] = False,
+    scheduler: SchedulerOpt = None,
 ):
     """Trace the ṁ*–m_T* curve at each inclination through its folds and report the jumps.
 
@@ -499,6 +505,8 @@ def sweep(
     from .output.sweep_files import write_combined
 
     case = _load(case_path, set_)
+    if scheduler is not None:
+        case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     thetas = _parse_thetas(theta, case)
     hd_range = _parse_hd_range(hd, case)
     n = int(_grid_points(grid_points) or case.numerics.grid_points)
@@ -541,6 +549,8 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
                     err.print(str(msg), highlight=False)
             result = sweep_cases(case, thetas, hd_range, n, jobs=jobs, overshoot=overshoot, progress=note,
                                  checkpoint=target, resume=resume)
+    except ChuteError as exc:  # a scheduler that cannot be reached
+        _fail(str(exc))
     except KeyboardInterrupt:
         err.print(f"interrupted: finished inclinations are kept in {target}/inclinations; rerun with --resume",
                   highlight=False)
@@ -780,6 +790,7 @@ def compare(
     out_dir: Annotated[Optional[Path], typer.Option(
         "--out", help="Output folder. Default: ./chute-out/<case-name>-compare/.", show_default=False)] = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="Write compare.png (and profiles.png).")] = True,
+    scheduler: SchedulerOpt = None,
 ):
     """Compare measured (m_T*, ṁ*) points with the computed curves at their inclinations.
 
@@ -790,6 +801,8 @@ def compare(
     (profiles.csv and profiles.png with --profiles).
     """
     case = _load(case_path, set_)
+    if scheduler is not None:
+        case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     target, where = _target(out_dir, case, "-compare")
     ds = _read_data(data, case)
     prof = _read_data(profiles, case, profiles=True) if profiles is not None else None
@@ -822,6 +835,8 @@ def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
             result = compare_with(case, ds, prof, hd_range=hd_range, grid_points=n, jobs=jobs, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
+        except ChuteError as exc:
+            _fail(str(exc))
     rows, metric, results = result.points, result.metrics, result.curves
     profile_results = list(result.profile_results) if prof is not None else None
     written = result.to_files(target, plot=plot and case.output.plot)
@@ -881,6 +896,7 @@ def fit(
     out_dir: Annotated[Optional[Path], typer.Option(
         "--out", help="Output folder. Default: ./chute-out/<case-name>-fit/.", show_default=False)] = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="Write fit.png.")] = True,
+    scheduler: SchedulerOpt = None,
 ):
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares.
 
@@ -893,6 +909,8 @@ def fit(
     from .analysis.fit import RESIDUALS, parse_vary
 
     case = _load(case_path, set_)
+    if scheduler is not None:
+        case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     if residual not in RESIDUALS:
         raise typer.BadParameter(f"must be one of {', '.join(RESIDUALS)}; got {residual!r}", param_hint="--residual")
     try:
@@ -926,6 +944,8 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
                             grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
+        except ChuteError as exc:
+            _fail(str(exc))
     result = fitted.estimate
     written = fitted.to_files(target, plot=plot and case.output.plot)
     _synthetic_note(ds)

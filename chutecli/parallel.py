@@ -26,6 +26,7 @@ numpy, as asked — only the server's time is spent).
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
@@ -73,3 +74,117 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
     else:
         ctx = multiprocessing.get_context("spawn")
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(wanted(),))
+
+
+# ---------------------------------------------------------------------------
+# One executor interface: local processes, or a dask.distributed cluster
+# ---------------------------------------------------------------------------
+
+#: Environment variable naming a dask scheduler, used when neither the option nor the case names one.
+SCHEDULER_ENV = "CHUTECLI_SCHEDULER"
+
+
+def scheduler_address(explicit=None, case=None):
+    """The dask scheduler to use: ``explicit`` (``--scheduler``), else the case's ``[parallel] scheduler``,
+    else ``$CHUTECLI_SCHEDULER``; None for the local executor."""
+    for value in (explicit, getattr(getattr(case, "parallel", None), "scheduler", None),
+                  os.environ.get(SCHEDULER_ENV)):
+        if value:
+            return str(value)
+    return None
+
+
+def _run_task(fn, args):
+    """A task on a dask worker: one scan thread (the cluster spreads the work), a log line on a first compile."""
+    import logging
+
+    from .numerics import compiled
+
+    compiled.set_scan_threads(1)
+    if compiled.wanted() and not compiled.cached() and not _run_task.__dict__.get("told"):
+        _run_task.told = True
+        logging.getLogger("distributed.worker").warning(
+            "chutecli: compiling the numba kernels on this worker (first task; cached on disk for the next)")
+    return fn(*args)
+
+
+class LocalExecutor:
+    """Tasks in this process (``jobs = 1``) or in a pool of ``jobs`` local processes (:func:`process_pool`)."""
+
+    def __init__(self, jobs: int = 1):
+        self.jobs = int(jobs)
+        self._pool = None
+
+    def __enter__(self):
+        if self.jobs > 1:
+            self._pool = process_pool(self.jobs)
+        return self
+
+    def __exit__(self, *exc):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        return False
+
+    def map_unordered(self, fn, arg_tuples):
+        """Yield (index, fn(*args)) for each args of ``arg_tuples``, as each finishes."""
+        arg_tuples = list(arg_tuples)
+        if self._pool is None or len(arg_tuples) == 1:
+            for i, args in enumerate(arg_tuples):
+                yield i, fn(*args)
+            return
+        from concurrent.futures import as_completed
+
+        futures = {self._pool.submit(fn, *args): i for i, args in enumerate(arg_tuples)}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+class DaskExecutor:
+    """Tasks on a running dask.distributed cluster (``dask scheduler`` / ``dask worker ADDRESS``).
+
+    Tasks are pure functions of their arguments (a case and an inclination or
+    a parameter set); a task whose worker dies is run again elsewhere
+    (``retries``).  Workers need chutecli installed.
+    """
+
+    def __init__(self, address: str, retries: int = 3, timeout: float = 10.0):
+        self.address, self.retries, self.timeout = str(address), int(retries), float(timeout)
+        self.client = None
+
+    def __enter__(self):
+        from .errors import ChuteError
+
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ChuteError(f"scheduler {self.address}: dask.distributed is not installed "
+                             f"(pip install 'chutecli[cluster]')") from None
+        try:
+            self.client = Client(self.address, timeout=self.timeout, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ChuteError(f"scheduler {self.address}: cannot connect ({type(exc).__name__}: {exc})") from None
+        return self
+
+    def __exit__(self, *exc):
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        return False
+
+    def map_unordered(self, fn, arg_tuples):
+        from distributed import as_completed
+
+        arg_tuples = list(arg_tuples)
+        futures = [self.client.submit(_run_task, fn, tuple(args), pure=False, retries=self.retries)
+                   for args in arg_tuples]
+        index = {f.key: i for i, f in enumerate(futures)}
+        with self.client.as_current():  # as_completed looks for a current client; this one is not the default
+            for fut in as_completed(futures):
+                yield index[fut.key], fut.result()
+
+
+def executor(jobs: int = 1, scheduler=None):
+    """The executor for ``jobs`` local processes, or for the dask cluster at ``scheduler`` (then ``jobs`` is the
+    cluster's business)."""
+    return DaskExecutor(scheduler) if scheduler else LocalExecutor(jobs)

@@ -114,6 +114,15 @@ def _positive_int(function: str, name: str, value, lo=1, hi=None) -> int:
     return int(value)
 
 
+def _scheduler(function: str, scheduler, case: Case):
+    from .parallel import scheduler_address
+
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise ArgumentTypeError(f"{function}: scheduler: expected an address string such as 'tcp://host:8786', "
+                                f"got {type(scheduler).__name__}")
+    return scheduler_address(scheduler, case)
+
+
 def _grid(function: str, case: Case, grid_points) -> int:
     checked_arguments(function, case, grid_points=grid_points)
     return int(grid_points or case.numerics.grid_points)
@@ -228,7 +237,7 @@ def _frame(rows, columns=None):
 
 
 def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int = 1, overshoot: float = 0.01,
-          progress=False, checkpoint=None, resume: bool = False) -> SweepResult:
+          progress=False, checkpoint=None, resume: bool = False, scheduler=None) -> SweepResult:
     """Trace the ṁ*–m_T* curves of each inclination through their folds (``chute sweep``).
 
     Parameters
@@ -254,6 +263,10 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
     resume : bool
         With ``checkpoint``: reuse inclinations already finished there with
         the same case and options.
+    scheduler : str, optional
+        Address of a dask.distributed scheduler (``tcp://host:8786``) to run
+        the inclinations on; default: the case's ``[parallel] scheduler``,
+        then ``$CHUTECLI_SCHEDULER``, else local processes (``jobs``).
 
     Returns
     -------
@@ -287,34 +300,33 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
             write_inclination(res, Path(checkpoint), fp)
         done[res.theta_deg] = res
 
-    _trace_inclinations(case, todo, hd, n, overshoot, jobs, note, finished)
+    _trace_inclinations(case, todo, hd, n, overshoot, jobs, note, finished, _scheduler("sweep", scheduler, case))
     return SweepResult(case=case, inclinations=tuple(done[th] for th in sorted(done)), hd_range=hd,
                        grid_points=n, overshoot=float(overshoot))
 
 
-def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished):
+def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished, scheduler=None):
     """Trace each (θ, fingerprint) of ``todo``, calling ``finished(result, fingerprint)`` as each ends."""
     from .tracing import sweep_inclination
 
     if not todo:
         return
-    if jobs == 1 or len(todo) == 1:
+    if scheduler is None and (jobs == 1 or len(todo) == 1):
         for k, (th, fp) in enumerate(todo, start=1):
             note(Step(f"sweep {case.name}: tracing θ = {th:g}° ({k} of {len(todo)})", k - 1, len(todo)))
             finished(sweep_inclination(case, th, hd_range, n, overshoot, progress=note), fp)
             note(Step(f"sweep {case.name}: θ = {th:g}° done ({k} of {len(todo)})", k, len(todo)))
         return
-    from concurrent.futures import as_completed
-
-    from .parallel import process_pool
+    from .parallel import executor
 
     k = min(jobs, len(todo))
-    with process_pool(k) as pool:
-        futures = {pool.submit(sweep_inclination, case, th, hd_range, n, overshoot): (th, fp) for th, fp in todo}
-        note(Step(f"sweep {case.name}: tracing {len(todo)} inclinations in {k} processes", 0, len(todo)))
-        for count, fut in enumerate(as_completed(futures), start=1):
-            th, fp = futures[fut]
-            finished(fut.result(), fp)
+    where = f"on the cluster at {scheduler}" if scheduler else f"in {k} processes"
+    with executor(k, scheduler) as ex:
+        note(Step(f"sweep {case.name}: tracing {len(todo)} inclinations {where}", 0, len(todo)))
+        args = [(case, th, hd_range, n, overshoot) for th, _ in todo]
+        for count, (i, res) in enumerate(ex.map_unordered(sweep_inclination, args), start=1):
+            th, fp = todo[i]
+            finished(res, fp)
             note(Step(f"sweep {case.name}: θ = {th:g}° done ({count} of {len(todo)})", count, len(todo)))
 
 
@@ -549,7 +561,7 @@ def _data_hd_range(function, hd_range, case, holdups):
 
 
 def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jobs: int = 1,
-            progress=False) -> CompareResult:
+            progress=False, scheduler=None) -> CompareResult:
     """Compare measured (m_T*, ṁ*) points, and optionally velocity profiles, with the computed curves.
 
     Parameters
@@ -564,6 +576,8 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
     grid_points : int, optional
     jobs : int
         Inclinations traced in parallel processes.
+    scheduler : str, optional
+        A dask.distributed scheduler to trace on (see :func:`sweep`).
 
     Raises
     ------
@@ -587,7 +601,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
     note = _reporter(progress)
     thetas = ds.thetas
     note(f"tracing {case.name} at {len(thetas)} inclination(s)")
-    results = curves_for(case, thetas, hd, n, jobs=jobs,
+    results = curves_for(case, thetas, hd, n, jobs=jobs, scheduler=_scheduler("compare", scheduler, case),
                          progress=lambda th, done, total: note(Step(f"traced θ = {th:g}° ({done} of {total})",
                                                                     done, total)))
     if all(r is None for r in results.values()):
@@ -686,7 +700,7 @@ class FitResult:
 
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, hd_range=None,
-        jobs: int = 1, progress=False) -> FitResult:
+        jobs: int = 1, progress=False, scheduler=None) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -709,6 +723,8 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     hd_range : (float, float), optional
     jobs : int
         Parallel processes.
+    scheduler : str, optional
+        A dask.distributed scheduler to trace the parameter sets on (see :func:`sweep`).
 
     Raises
     ------
@@ -737,7 +753,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     hd = _data_hd_range("fit", hd_range, case, ds.frame["m_T_star"])
     note = _reporter(progress)
     with Fitter(case, ds.frame, params, hd, grid_points, jobs=jobs, residual=residual,
-                progress=lambda msg: note(f"fit: {msg}")) as fitter:
+                progress=lambda msg: note(f"fit: {msg}"), scheduler=_scheduler("fit", scheduler, case)) as fitter:
         estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)
         start_values = [p["start"] for p in estimate.parameters]
         best_values = [p["best"] for p in estimate.parameters]

@@ -41,7 +41,7 @@ def hd_range_for(holdups, case, margin=2.5):
 def case_key(case) -> str:
     """What a traced curve depends on in the case (not its name, flow or output)."""
     d = case.to_dict()
-    for section in ("output", "sweep", "flow", "name", "description"):
+    for section in ("output", "sweep", "flow", "name", "description", "parallel"):
         d.pop(section, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -69,11 +69,12 @@ def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=S
 _CACHE: dict = {}
 
 
-def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_depths=SEED_DEPTHS):
+def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_depths=SEED_DEPTHS, scheduler=None):
     """{θ: InclinationResult or None} for every inclination, cached per (case, θ, range, grid).
 
     ``progress(theta, done, total)`` is called as each inclination finishes.
-    With ``jobs > 1`` inclinations run in separate processes (:func:`chutecli.parallel.process_pool`).
+    With ``jobs > 1`` inclinations run in separate processes, with
+    ``scheduler`` on a dask cluster (:func:`chutecli.parallel.executor`).
     """
     key0 = (case_key(case), tuple(float(v) for v in hd_range), int(grid_points), tuple(seed_depths))
     out, todo = {}, []
@@ -84,25 +85,17 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
         else:
             todo.append(float(th))
     total, done = len(thetas), len(out)
-    if jobs > 1 and len(todo) > 1:
-        from concurrent.futures import as_completed
+    if todo:
+        from ..parallel import executor
 
-        from ..parallel import process_pool
-
-        with process_pool(min(jobs, len(todo))) as pool:
-            futures = {pool.submit(curve_at, case, th, hd_range, grid_points, (), seed_depths): th for th in todo}
-            for fut in as_completed(futures):
-                th = futures[fut]
-                out[th] = _CACHE[(key0, th)] = fut.result()
+        with executor(min(jobs, len(todo)), scheduler) as ex:
+            args = [(case, th, hd_range, grid_points, (), seed_depths) for th in todo]
+            for i, res in ex.map_unordered(curve_at, args):
+                th = todo[i]
+                out[th] = _CACHE[(key0, th)] = res
                 done += 1
                 if progress:
                     progress(th, done, total)
-    else:
-        for th in todo:
-            out[th] = _CACHE[(key0, th)] = curve_at(case, th, hd_range, grid_points, (), seed_depths)
-            done += 1
-            if progress:
-                progress(th, done, total)
     return {float(th): out[float(th)] for th in thetas}
 
 

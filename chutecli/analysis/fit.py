@@ -184,7 +184,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, hd_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6):
+                 ftol=1e-6, scheduler=None):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
@@ -198,19 +198,20 @@ class Fitter:
         self.cache: dict = {}
         self.evaluations = 0
         self._pool = None
+        self.scheduler = scheduler
         self.delta = case.base.wall_friction_angle_deg
 
     # --- process pool --------------------------------------------------------
     def __enter__(self):
-        if self.jobs > 1:
-            from ..parallel import process_pool
+        if self.jobs > 1 or self.scheduler:
+            from ..parallel import executor
 
-            self._pool = process_pool(self.jobs)
+            self._pool = executor(self.jobs, self.scheduler).__enter__()
         return self
 
     def __exit__(self, *exc):
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.__exit__(*exc)
             self._pool = None
 
     # --- evaluation ----------------------------------------------------------
@@ -230,9 +231,8 @@ class Fitter:
             args = [(self.case, th, self.hd_range, self.n, overrides_for(self.params, k), self.seed_depths,
                      self.trace_options) for k, th in todo]
             if self._pool is not None and len(todo) > 1:
-                futures = [self._pool.submit(_task, *a) for a in args]
-                for (k, th), fut in zip(todo, futures):
-                    self.cache[(k, th)] = fut.result()
+                for i, res in self._pool.map_unordered(_task, args):
+                    self.cache[todo[i]] = res
                     self._note(f"{len(self.cache)} curves traced")
             else:
                 for (k, th), a in zip(todo, args):
