@@ -45,6 +45,7 @@ def test_hysteresis_moves_up_the_curve_as_the_chute_steepens():
     assert at16["mdot_star_min"].min() > at15["mdot_star_max"].max()
 
 
+@pytest.mark.slow  # ~60 traced curves even at N = 21: the default run's budget is elsewhere
 def test_fit_moves_towards_the_synthetic_truth():
     result = fit_synthetic.main(grid_points=21, grid=0, starts=1, max_evals=5)
     best = result.best
