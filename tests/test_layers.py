@@ -27,7 +27,7 @@ LAYERS = [
     ("tracing",),
     ("analysis",),
     ("output",),
-    ("workflows",),
+    ("workflows", "study"),
     ("cli",),
     ("worker_preload", "__init__"),
 ]
