@@ -2,8 +2,8 @@
 
 Exit codes: 0 success; 1 the solver did not converge (no result files are
 written); 2 bad input (case file, ``--set``, options, data files, an unusable
-or busy output folder), always as one line and before any work; 130
-interrupted; 70 an internal error (a defect: one line, and the traceback with
+or busy output folder), always as one line and before any work; 74 the
+results could not be written (disk full); 130 interrupted; 70 an internal error (a defect: one line, and the traceback with
 ``CHUTECLI_DEBUG=1``).
 """
 
@@ -26,7 +26,7 @@ from typer.core import TyperGroup
 
 from ._version import __version__
 from .analysis.accuracy import NOT_FOR_PICARD, discretisation_error
-from .api import no_steady_state_hint, solve as solve_case
+from .api import solve as solve_case
 from .case import (GRID_POINTS_RANGE, H_OVER_D_RANGE, SOLVER_METHODS, START_STRATEGIES, CaseError, apply_overrides,
                    default_case, load_case)
 from .errors import ChuteError, OutputError, SolverError, one_line
@@ -45,6 +45,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 #: sysexits.h's EX_SOFTWARE: an exception the code did not expect, i.e. a defect.
 EXIT_INTERNAL = 70
+#: sysexits.h's EX_IOERR: the results could not be written (disk full, ...).
+EXIT_IO = 74
 
 
 class _OneLineErrors(TyperGroup):
@@ -74,6 +76,12 @@ class _OneLineErrors(TyperGroup):
         except ClickException as exc:
             _err_line(one_line(exc.format_message()))
             sys.exit(exc.exit_code)
+        except OSError as exc:  # the disk filled, a folder vanished, a device failed: not a defect, not bad input
+            if os.environ.get("CHUTECLI_DEBUG") and not getattr(exc, "filename", None):
+                raise
+            where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+            _err_line(f"cannot write the results ({exc.strerror or exc}){where}; what this run wrote is removed")
+            sys.exit(EXIT_IO)
         except typer.Abort:
             _err_line("interrupted")
             sys.exit(EXIT_INTERRUPTED)
@@ -314,8 +322,10 @@ def _solve_many(case, target: Path, grid_points, plot, mdot):
     with err.status(f"tracing {case.name} at θ = {case.flow.theta_deg:g}° to find every state with {what} …"
                     f"{hint}") as st:
         try:
-            result = every_state(case, flow_rate=mdot, grid_points=grid_points,
-                                 progress=lambda msg: st.update(msg + hint))
+            def note(msg):
+                st.update(msg + hint)
+                _stage(msg)
+            result = every_state(case, flow_rate=mdot, grid_points=grid_points, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
     states, accuracy, frame = result.states, result.accuracy, result.table
@@ -518,8 +528,6 @@ def sweep(
 
     with _writing(target, where) as folder:
         results = _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume)
-        if not any(r.curves for r in results.inclinations):
-            _fail(_no_curve_message(case, results.inclinations, hd_range, n), EXIT_NOT_CONVERGED)
         write_combined(case, list(results.inclinations), target, hd_range, n, plot=plot and case.output.plot)
         _print_sweep(case, results.inclinations, target, plot and case.output.plot)
         if other is not None:
@@ -550,6 +558,8 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
                     err.print(str(msg), highlight=False)
             result = sweep_cases(case, thetas, hd_range, n, jobs=jobs, overshoot=overshoot, progress=note,
                                  checkpoint=target, resume=resume)
+    except SolverError as exc:  # no curve at any inclination
+        _fail(str(exc), EXIT_NOT_CONVERGED)
     except ChuteError as exc:  # a scheduler that cannot be reached
         _fail(str(exc))
     except KeyboardInterrupt:
@@ -559,20 +569,6 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
     for th in result.theta_deg:
         folder.keep(inclination_folder(target, th))  # those reused by --resume are this run's too
     return result
-
-
-def _no_curve_message(case, results, hd_range, n) -> str:
-    """Why a sweep found nothing at any inclination, in one line."""
-    thetas = sorted(r.theta_deg for r in results)
-    text = (f"no steady solution found at θ = {', '.join(f'{t:g}' for t in thetas)}° for H/d "
-            f"{hd_range[0]:g}–{hd_range[1]:g} (N = {n}): the surface-temperature scan bracketed no root at any "
-            f"seed depth")
-    hints = {no_steady_state_hint(case.flow_parameters(theta_deg=t, H_over_d=hd_range[0])) for t in thetas} - {""}
-    if hints:
-        text += "; " + "; ".join(sorted(hints))
-    if case.numerics.max_iterations < 20:
-        text += f"; numerics.max_iterations = {case.numerics.max_iterations} may be too few for Newton"
-    return text + "; nothing written"
 
 
 def _other_free_surface(case):
@@ -665,6 +661,8 @@ def profiles(
         raise typer.BadParameter(f"every H/d must be a positive number; got {hd!r}", param_hint="--hd")
     for a in depths:
         _with_flow(case, None, a)  # the bounds of a file's H/d
+    from .workflows import MAX_PROFILE_DEPTHS
+
     if len(depths) > MAX_PROFILE_DEPTHS:
         _bad("--hd", f"at most {MAX_PROFILE_DEPTHS} depths on one figure; got {len(depths)}")
     if start is not None and start not in START_STRATEGIES:
@@ -675,16 +673,15 @@ def profiles(
         _profiles_into(case, depths, start, grid_points, target)
 
 
-#: `chute profiles` draws every depth on one figure: more than this many curves cannot be told apart.
-MAX_PROFILE_DEPTHS = 20
-
-
 def _profiles_into(case, depths, start, grid_points, target):
     from .workflows import profiles as profiles_of
 
-    with err.status(f"solving {case.name} at {len(depths)} depths …{_first_run_hint()}"):
+    with err.status(f"solving {case.name} at {len(depths)} depths …{_first_run_hint()}") as st:
+        def note(msg):
+            st.update(msg)
+            _stage(msg)
         try:
-            result = profiles_of(case, hd=depths, start=start, grid_points=grid_points)
+            result = profiles_of(case, hd=depths, start=start, grid_points=grid_points, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
     sols, accuracy = result.solutions, result.accuracy

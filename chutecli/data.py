@@ -132,12 +132,12 @@ def _rows(path: Path):
         raise DataError(path, 0, None, f"{len(numbered) - 1} data rows; at most {MAX_ROWS} are read (split the file)")
     parsed = []
     for n, line in numbered:
-        if line.count('"') % 2:
-            raise DataError(path, n, None, "unterminated quote (\")")
         try:
+            # strict: a field that opens a quote must close it (a bare " inside a field, 6" wide, is text)
             parsed.append((n, next(csv.reader([line], skipinitialspace=True, strict=True))))
         except csv.Error as exc:
-            raise DataError(path, n, None, f"not CSV ({exc})") from None
+            why = "unterminated quote (\")" if "unexpected end of data" in str(exc) else f"not CSV ({exc})"
+            raise DataError(path, n, None, why) from None
     head_line, header = parsed[0]
     if len(header) == 1:
         for sep, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):

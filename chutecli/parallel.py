@@ -38,9 +38,11 @@ def die_with_parent() -> None:
     """Have the kernel end this process when its parent dies (Linux; elsewhere nothing).
 
     A ``chute sweep --jobs 2`` killed with SIGKILL cannot stop its workers
-    itself: without this the fork server and the workers ran on for minutes.
-    The fork server calls it (its parent is the ``chute`` process) and so does
-    each worker (its parent is the fork server), so the whole tree goes.
+    itself: without this they ran on for minutes.  Each worker calls it (its
+    parent is the fork server, which leaves when the pipe from its own
+    parent closes), so the whole tree goes.  The signal is tied to the
+    parent *thread*: the server, started by whichever thread of the caller
+    first asks for a pool, does not take it.
     """
     if not sys.platform.startswith("linux"):
         return
@@ -64,10 +66,23 @@ def _worker_init(kernels_on) -> None:
     one_thread_per_process(kernels_on)
 
 
+#: Tells the fork server whether it was started by the caller's main thread (see worker_preload).
+SERVER_DEATHSIG_ENV = "CHUTECLI_FORKSERVER_DEATHSIG"
+
+
 def process_pool(jobs: int) -> ProcessPoolExecutor:
-    """A process pool of ``jobs`` workers, one thread each, with the caller's kernel setting."""
+    """A process pool of ``jobs`` workers, one thread each, with the caller's kernel setting.
+
+    The fork server, started by the thread that first submits work (this
+    one, in the package), takes a parent-death signal only when that is the
+    main thread: from another thread the signal would end the server with
+    that thread.
+    """
+    import threading
+
     from .numerics.compiled import wanted
 
+    os.environ[SERVER_DEATHSIG_ENV] = "1" if threading.current_thread() is threading.main_thread() else "0"
     if sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([PRELOAD])

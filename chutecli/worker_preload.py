@@ -12,12 +12,18 @@ import gc
 import warnings
 
 try:
-    from .parallel import die_with_parent
+    import os
 
-    die_with_parent()  # the server's parent is the chute process: go when it goes, however it ends
+    from .parallel import SERVER_DEATHSIG_ENV, die_with_parent
+
+    # The server's parent is the chute process: go when it dies, however it dies (SIGKILL included;
+    # without this the server finished its preload and went on forking workers for a dead parent).
+    # The signal fires when the parent *thread* that started the server ends, so it is only taken when
+    # that thread was the caller's main thread (parallel.process_pool says which).
+    if os.environ.get(SERVER_DEATHSIG_ENV) == "1":
+        die_with_parent()
 except Exception:  # noqa: BLE001
     pass
-
 # Overflow warnings of trajectories the scan discards on purpose would reach the user's terminal.
 warnings.simplefilter("ignore", RuntimeWarning)
 

@@ -12,7 +12,8 @@ Each function checks its arguments before any work (errors name the Python
 argument) and returns a frozen result object holding what the command
 writes: tables as pandas DataFrames with the CSV column names, ``to_files``
 (the command's files, through the same writers) and ``plot`` (a matplotlib
-figure).  The command line (:mod:`chutecli.cli`) calls these functions and
+figure).  ``to_files`` writes the files alone: the command also keeps a
+manifest and a lock in its folder (:mod:`chutecli.output.files`).  The command line (:mod:`chutecli.cli`) calls these functions and
 only parses, prints and exits.
 
 Progress: ``progress=True`` prints one line per stage to stderr; a callable
@@ -271,6 +272,12 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
     Returns
     -------
     SweepResult
+
+    Raises
+    ------
+    SolverError
+        When no curve is found at any inclination (the message says why, e.g.
+        θ at or below the wall friction angle).
     """
     from .output.sweep_files import fingerprint, load_inclination, write_inclination
 
@@ -301,8 +308,26 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
         done[res.theta_deg] = res
 
     _trace_inclinations(case, todo, hd, n, overshoot, jobs, note, finished, _scheduler("sweep", scheduler, case))
+    if not any(r.curves for r in done.values()):
+        raise SolverError(_no_curve_message(case, [done[th] for th in sorted(done)], hd, n))
     return SweepResult(case=case, inclinations=tuple(done[th] for th in sorted(done)), hd_range=hd,
                        grid_points=n, overshoot=float(overshoot))
+
+
+def _no_curve_message(case, results, hd_range, n) -> str:
+    """Why a sweep found nothing at any inclination, in one line."""
+    from .api import no_steady_state_hint
+
+    thetas = sorted(r.theta_deg for r in results)
+    text = (f"no steady solution found at θ = {', '.join(f'{t:g}' for t in thetas)}° for H/d "
+            f"{hd_range[0]:g}–{hd_range[1]:g} (N = {n}): the surface-temperature scan bracketed no root at any "
+            f"seed depth")
+    hints = {no_steady_state_hint(case.flow_parameters(theta_deg=t, H_over_d=hd_range[0])) for t in thetas} - {""}
+    if hints:
+        text += "; " + "; ".join(sorted(hints))
+    if case.numerics.max_iterations < 20:
+        text += f"; numerics.max_iterations = {case.numerics.max_iterations} may be too few for Newton"
+    return text + "; nothing written"
 
 
 def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished, scheduler=None):
@@ -333,6 +358,9 @@ def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished
 # ---------------------------------------------------------------------------
 # chute profiles
 # ---------------------------------------------------------------------------
+
+#: `chute profiles` draws every depth on one figure: more than this many curves cannot be told apart.
+MAX_PROFILE_DEPTHS = 20
 
 @dataclass(frozen=True)
 class ProfilesResult:
@@ -409,8 +437,8 @@ def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0)
     if isinstance(hd, (str, bytes)) or not isinstance(hd, Sequence) and not isinstance(hd, np.ndarray):
         raise ArgumentTypeError(f"profiles: hd: expected a sequence of depths, got {type(hd).__name__}")
     depths = [float(a) for a in hd]
-    if not depths or len(depths) > 20:
-        raise ArgumentError(f"profiles: hd: expected 1 to 20 depths, got {len(depths)}")
+    if not depths or len(depths) > MAX_PROFILE_DEPTHS:
+        raise ArgumentError(f"profiles: hd: expected 1 to {MAX_PROFILE_DEPTHS} depths, got {len(depths)}")
     for a in depths:
         checked_arguments("profiles", case, H_over_d=a)
     note = _reporter(progress)
@@ -732,7 +760,6 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     """
     from .analysis.fit import RESIDUALS, Fitter, overrides_for, parse_vary
     from .case import apply_overrides
-    from .errors import CaseError
 
     case = checked_arguments("fit", case, grid_points=grid_points)
     if residual not in RESIDUALS:
@@ -762,10 +789,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     if all(r is None for r in after.values()):
         raise SolverError(f"no computed curve could be traced at the fitted values at θ = "
                           f"{', '.join(f'{t:g}' for t in ds.thetas)}°; nothing written")
-    try:
-        fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
-    except CaseError:
-        raise
+    fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
     settings = {"vary": [p.name for p in params], "grid": grid, "starts": starts, "max_evals": max_evals,
                 "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step}
     return FitResult(case=case, fitted_case=fitted_case, data=ds, estimate=estimate, points_start=rows_start,

@@ -42,3 +42,9 @@ def test_profiles_default_uncertainty(tmp_path):
     frame = read_profile_data(path).frame
     assert list(frame["u_err"]) == [pytest.approx(0.2), pytest.approx(0.3)]
     assert set(frame["key"]) == {"m_T_star"}
+
+
+def test_a_bare_quote_inside_a_field_is_text(tmp_path):
+    path = tmp_path / "q.csv"
+    path.write_text('theta_deg,m_T_star,mdot_star,base\n16,10,5,6" aluminium\n', encoding="utf-8")
+    assert read_curve_data(path, chutecli.default_case()).frame["base"].iloc[0] == '6" aluminium'

@@ -65,8 +65,8 @@ def _imports():
                 q = name.split(".")
                 if q[0] != "chutecli":
                     continue
-                target = q[1] if len(q) > 1 and (PACKAGE / q[1]).exists() or \
-                    len(q) > 1 and (PACKAGE / f"{q[1]}.py").exists() else "__init__"
+                is_unit = len(q) > 1 and ((PACKAGE / q[1]).is_dir() or (PACKAGE / f"{q[1]}.py").exists())
+                target = q[1] if is_unit else "__init__"  # e.g. `from chutecli import __version__`
                 if target != me:
                     yield me, target, path.relative_to(PACKAGE.parent).as_posix(), node.lineno
 

@@ -73,9 +73,79 @@ def test_stale_temporary_folders_are_removed_when_the_folder_is_opened(tmp_path)
     out = tmp_path / "out"
     (out / f"{STAGE_PREFIX}abc").mkdir(parents=True)
     (out / "inclinations" / f"{STAGE_PREFIX}x").mkdir(parents=True)
-    (tmp_path / ".out.ab12cd34").mkdir()       # an earlier version's staging folder beside the target
-    (tmp_path / ".other.ab12cd34").mkdir()     # not this folder's: left alone
+    (out / "inclinations" / "theta-16" / f"{STAGE_PREFIX}y").mkdir(parents=True)
+    (out / "mine" / f"{STAGE_PREFIX}z").mkdir(parents=True)  # a folder chute does not make: not looked into
+    (tmp_path / ".out.ab12cd34").mkdir()                     # beside the folder: not chute's to judge
     with OutputFolder(out, "--out out"):
         pass
     assert not (out / f"{STAGE_PREFIX}abc").exists() and not (out / "inclinations" / f"{STAGE_PREFIX}x").exists()
-    assert not (tmp_path / ".out.ab12cd34").exists() and (tmp_path / ".other.ab12cd34").exists()
+    assert not (out / "inclinations" / "theta-16" / f"{STAGE_PREFIX}y").exists()
+    assert (out / "mine" / f"{STAGE_PREFIX}z").exists() and (tmp_path / ".out.ab12cd34").exists()
+
+
+def test_a_nested_output_folder_of_a_live_run_is_left_alone(tmp_path):
+    outer, inner = tmp_path / "o", tmp_path / "o" / "inclinations"
+    with OutputFolder(inner, "--out o/inclinations"):
+        with staged_directory(inner) as stage:
+            with OutputFolder(outer, "--out o"):
+                pass
+            assert stage.exists()  # the inner run's staging folder survived the outer run's opening
+            (stage / "a.csv").write_text("1")
+    assert (inner / "a.csv").exists()
+
+
+def test_two_runs_starting_on_a_fresh_folder_never_remove_each_others(tmp_path):
+    import pytest
+
+    from chutecli.errors import OutputError
+
+    out = tmp_path / "new" / "o"
+    with OutputFolder(out, "--out o"):
+        second = OutputFolder(out, "--out o")
+        second._created = []
+        with pytest.raises(OutputError, match="another chute run"):
+            second.__enter__()
+        assert out.exists() and (out / ".chute.lock").exists()  # the winner's folder and lock remain
+
+
+def test_a_failed_resumed_run_keeps_the_results_it_reused(tmp_path):
+    out = tmp_path / "o"
+    with OutputFolder(out, "--out o"):
+        with staged_directory(out / "inclinations" / "theta-16") as stage:
+            for name in ("curves.csv", "jumps.csv", "result.json"):
+                (stage / name).write_text("x")
+    (out / "inclinations" / "theta-16" / "notes.txt").write_text("mine")
+    try:
+        with OutputFolder(out, "--out o") as folder:
+            folder.keep(out / "inclinations" / "theta-16")
+            with staged_directory(out / "inclinations" / "theta-17") as stage:
+                (stage / "curves.csv").write_text("y")
+            raise OSError(28, "No space left on device")
+    except OSError:
+        pass
+    assert sorted(p.name for p in (out / "inclinations" / "theta-16").iterdir()) == [
+        "curves.csv", "jumps.csv", "notes.txt", "result.json"]
+    assert not (out / "inclinations" / "theta-17").exists()  # what the failed run wrote is gone
+    with OutputFolder(out, "--out o") as folder:  # a resumed run keeps only chute's files of theta-16
+        folder.keep(out / "inclinations" / "theta-16")
+    assert "inclinations/theta-16/notes.txt" not in json.loads((out / MANIFEST).read_text())["files"]
+
+
+def test_an_interrupted_run_lists_what_it_finished(tmp_path):
+    out = tmp_path / "o"
+    with OutputFolder(out, "--out o"):
+        with staged_directory(out) as stage:
+            (stage / "old.csv").write_text("1")
+    try:
+        with OutputFolder(out, "--out o"):
+            with staged_directory(out / "inclinations" / "theta-18") as stage:
+                (stage / "curves.csv").write_text("2")
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        pass
+    listed = json.loads((out / MANIFEST).read_text())["files"]
+    assert listed == ["inclinations/theta-18/curves.csv", "old.csv"]
+    with OutputFolder(out, "--out o"):  # the next complete run replaces both
+        with staged_directory(out) as stage:
+            (stage / "new.csv").write_text("3")
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == [MANIFEST, "new.csv"]

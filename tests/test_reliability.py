@@ -61,7 +61,8 @@ def test_a_file_stem_that_is_no_label_is_made_one(tmp_path):
     odd = tmp_path / ".odd\tname.toml"
     odd.write_text(SMOOTH.read_text(encoding="utf-8").replace('name = "jnj1990-smooth"\n', ""), encoding="utf-8")
     case = chutecli.load_case(odd)
-    assert case.name == "odd_name" or "/" not in case.name and not case.name.startswith(".")
+    assert case.name == "odd_name"  # the leading dot dropped, the tab made '_'
+
 
 
 # 2. An unusable --out fails before the work, in one line ----------------------------------------------------
@@ -242,10 +243,9 @@ def test_sigkill_during_a_parallel_sweep_leaves_no_process_and_the_next_run_no_d
     finally:
         for pid in _marked_processes(mark):
             os.kill(pid, signal.SIGKILL)
-    # debris of dead runs, of this version and of earlier ones (staged beside the folder)
+    # debris of dead runs: temporary folders in the folder and in its inclinations/
     (out / f"{STAGE_PREFIX}deadbeef").mkdir(parents=True, exist_ok=True)
-    (out / "inclinations" / ".theta-15.abcd1234").mkdir(parents=True, exist_ok=True)
-    (tmp_path / ".out.abcd1234").mkdir()
+    (out / "inclinations" / f"{STAGE_PREFIX}abcd1234").mkdir(parents=True, exist_ok=True)
     result = invoke(["sweep", "--theta", "16", "--hd", "9:10", *FAST, "--out", out])
     assert result.exit_code == 0, result.stderr
     hidden = [p for p in tmp_path.rglob(".*") if p.name != MANIFEST]

@@ -6,8 +6,8 @@ A run opens its folder with :class:`OutputFolder` before the work starts:
   that an unusable ``--out`` fails at once (exit 2), not after the work;
 - a lock file (``.chute.lock``, an ``flock`` that the kernel drops when the
   process dies, however it dies) refuses a second run writing the same folder;
-- temporary folders of runs that died (``.chute-tmp-*``, and the
-  ``.<name>.xxxxxxxx`` of earlier versions) are removed;
+- temporary folders of runs that died (``.chute-tmp-*``) are removed, in
+  the folder and in the subfolders chute makes there;
 - every set of files is written to a temporary folder inside it and renamed
   into place (:func:`staged_directory`), so no file is ever half written;
 - when the run succeeds, the files that the previous run wrote (its manifest,
@@ -93,37 +93,54 @@ class OutputFolder:
             ...compute, then write with staged_directory(target)...
 
     The run counts as successful when the block ends normally or by
-    ``SystemExit``/``click`` exit with code 0.
+    ``SystemExit``/``click`` exit with code 0; interrupted (Ctrl-C, exit
+    130) when it ends by KeyboardInterrupt: its finished files are kept
+    and added to the manifest; failed otherwise: what it wrote is removed
+    (files reused from an earlier run, :meth:`keep`, are never removed).
     """
 
     def __init__(self, root: Path, where: str):
         self.root = Path(root)
         self.where = where
         self.written: set[str] = set()
+        self.kept: set[str] = set()
         self._created: list[Path] = []
         self._lock_fd = None
 
     # -- opening ---------------------------------------------------------------
     def __enter__(self) -> "OutputFolder":
         check_writable(self.root, self.where)
-        missing = []
-        p = self.root
-        while not p.exists():
-            missing.append(p)
-            p = p.parent
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"{self.where}: cannot create the folder: {_why(exc)}") from None
-        self._created = missing  # deepest first
+        self._make_folders()
         try:
             self._lock()
+        except OutputError:
+            # Another run holds the folder: touch nothing of it, not even folders this process made,
+            # which that run may already be writing into.
+            self._created = []
+            raise
         except BaseException:
             self._remove_created()
             raise
         self._clean_stale()
         _ACTIVE.append(self)
         return self
+
+    def _make_folders(self):
+        """Create the folder level by level, remembering only the levels this process made."""
+        missing = []
+        p = Path(os.path.abspath(self.root))
+        while not p.exists():
+            missing.append(p)
+            p = p.parent
+        for level in reversed(missing):
+            try:
+                level.mkdir()
+                self._created.insert(0, level)  # deepest first
+            except FileExistsError:
+                continue  # another process made it at the same moment: it is not ours to remove
+            except OSError as exc:
+                self._remove_created()
+                raise OutputError(f"{self.where}: cannot create the folder: {_why(exc)}") from None
 
     def _lock(self):
         try:
@@ -132,7 +149,10 @@ class OutputFolder:
             return
         path = self.root / LOCK
         while True:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise OutputError(f"{self.where}: cannot create the lock file {LOCK}: {_why(exc)}") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -155,35 +175,54 @@ class OutputFolder:
         self._lock_fd = fd
 
     def _clean_stale(self):
-        """Temporary folders of runs that died: no live run can own them while this one holds the lock."""
+        """Temporary folders of runs that died, in this folder and the subfolders chute makes in it.
+
+        No live run can own them while this one holds the lock; nested output
+        folders of other runs (with their own lock) and folders chute does not
+        make are not looked into.
+        """
+        folders = [self.root]
+        for sub in ("inclinations", *[p.name for p in self._subfolders("compare-")]):
+            folders.append(self.root / sub)
+            folders.append(self.root / sub / "inclinations")
+        folders += [p for f in list(folders) if f.name == "inclinations" for p in self._subfolders("theta-", f)]
+        rows = self.root / "rows"
+        folders += [rows, *self._subfolders("theta_deg=", rows)]
         ours = re.compile(re.escape(STAGE_PREFIX))
-        # earlier versions staged next to the target, as `.<name>.` + mkdtemp's 8 characters
-        older = re.compile(r"^\." + re.escape(self.root.name) + r"\.[a-z0-9_]{8}$")
-        inclinations = re.compile(r"^\.theta-.*\.[a-z0-9_]{8}$")
-        stale = _stale(self.root.parent, older)
-        for folder in [self.root, *[p for p in self.root.rglob("*") if p.is_dir() and not p.is_symlink()]]:
-            if folder.name.startswith(STAGE_PREFIX):
+        for folder in folders:
+            if folder != self.root and (folder / LOCK).exists():
                 continue
-            stale += _stale(folder, ours)
-            if folder.name == "inclinations":
-                stale += _stale(folder, inclinations)
-        for p in stale:
-            shutil.rmtree(p, ignore_errors=True)
+            for p in _stale(folder, ours):
+                shutil.rmtree(p, ignore_errors=True)
+
+    def _subfolders(self, prefix: str, parent: Path | None = None) -> list[Path]:
+        parent = self.root if parent is None else parent
+        try:
+            return [p for p in parent.iterdir() if p.is_dir() and not p.is_symlink() and p.name.startswith(prefix)]
+        except OSError:
+            return []
 
     # -- during the run ----------------------------------------------------------
+    def _relative(self, path: Path) -> str | None:
+        try:
+            return Path(os.path.abspath(path)).relative_to(os.path.abspath(self.root)).as_posix()
+        except ValueError:
+            return None
+
     def record(self, path: Path):
         """Count a file as written by this run (if it lies in this folder)."""
-        try:
-            rel = Path(os.path.abspath(path)).relative_to(os.path.abspath(self.root))
-        except ValueError:
-            return
-        self.written.add(rel.as_posix())
+        rel = self._relative(path)
+        if rel is not None:
+            self.written.add(rel)
 
-    def keep(self, folder: Path):
-        """Count the files already in ``folder`` (e.g. a finished inclination reused by --resume) as this run's."""
-        for p in Path(folder).rglob("*"):
-            if p.is_file() and not any(part.startswith(STAGE_PREFIX) for part in p.parts):
-                self.record(p)
+    def keep(self, folder: Path, names=("curves.csv", "jumps.csv", "result.json")):
+        """Count the result files ``names`` in ``folder`` (e.g. a finished inclination reused by --resume) as
+        this run's; they are never removed if the run fails.  Other files there are not chute's."""
+        for name in names:
+            p = Path(folder) / name
+            rel = self._relative(p)
+            if rel is not None and p.is_file():
+                self.kept.add(rel)
 
     # -- closing -----------------------------------------------------------------
     def __exit__(self, exc_type, exc, tb):
@@ -192,7 +231,7 @@ class OutputFolder:
             if exc is None or (code == 0 and not isinstance(exc, KeyboardInterrupt)):
                 self._commit()
             elif isinstance(exc, KeyboardInterrupt) or code == 130:
-                pass  # interrupted: what is finished stays, for --resume
+                self._commit(remove=False)  # interrupted: what is finished stays, for --resume, and is listed
             else:
                 self._discard()
         finally:
@@ -208,20 +247,26 @@ class OutputFolder:
         except (OSError, ValueError, AttributeError):
             return set()
 
-    def _commit(self):
-        if not self.written:  # a run that wrote nothing replaces nothing
+    def _commit(self, remove: bool = True):
+        ours = self.written | self.kept
+        if not ours:  # a run that wrote nothing replaces nothing
             return
-        for rel in sorted(self._previous() - self.written):
-            path = self.root / rel
-            if ".." in Path(rel).parts or Path(rel).is_absolute():
-                continue  # a manifest edited by hand: never reach outside the folder
-            if path.is_file() or path.is_symlink():
-                path.unlink(missing_ok=True)
-                self._prune(path.parent)
-        write_atomic(self.root / MANIFEST, json.dumps({"files": sorted(self.written)}, indent=1) + "\n")
+        previous = self._previous()
+        if remove:
+            for rel in sorted(previous - ours):
+                path = self.root / rel
+                if ".." in Path(rel).parts or Path(rel).is_absolute():
+                    continue  # a manifest edited by hand: never reach outside the folder
+                if path.is_file() or path.is_symlink():
+                    path.unlink(missing_ok=True)
+                    self._prune(path.parent)
+            listed = ours
+        else:
+            listed = ours | {rel for rel in previous if (self.root / rel).exists()}
+        write_atomic(self.root / MANIFEST, json.dumps({"files": sorted(listed)}, indent=1) + "\n")
 
     def _discard(self):
-        for rel in self.written:
+        for rel in self.written - self.kept:
             path = self.root / rel
             path.unlink(missing_ok=True)
             self._prune(path.parent)
@@ -242,12 +287,14 @@ class OutputFolder:
     def _remove_created(self):
         if not self._created:
             return
-        (self.root / LOCK).unlink(missing_ok=True)
+        if self._lock_fd is not None:
+            (self.root / LOCK).unlink(missing_ok=True)  # only a lock this process holds
         for p in self._created:  # deepest first; only folders that are empty again
             try:
                 p.rmdir()
             except OSError:
                 break
+        self._created = []
 
     def _unlock(self):
         if self._lock_fd is None:
