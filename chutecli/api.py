@@ -40,6 +40,10 @@ def checked_arguments(function: str, case, *, theta_deg=None, H_over_d=None, gri
     from .errors import ArgumentError, ArgumentTypeError
 
     case = validate_case(case, f"{function}: case")
+    for name, value in (("theta_deg", theta_deg), ("H_over_d", H_over_d)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+            raise ArgumentTypeError(f"{function}: {name}: expected a number or None, got "
+                                    f"{type(value).__name__} {value!r}")
     case = case.with_flow(theta_deg=theta_deg, H_over_d=H_over_d,
                           names=(f"{function}: theta_deg", f"{function}: H_over_d"))
     if grid_points is not None:
@@ -69,8 +73,9 @@ def checked_arguments(function: str, case, *, theta_deg=None, H_over_d=None, gri
                 a, b = (float(v) for v in r)
             except (TypeError, ValueError):
                 raise ArgumentError(f"{function}: scan: lnT_range: expected (low, high), got {r!r}") from None
-            if not (np.isfinite(a) and np.isfinite(b) and a < b):
-                raise ArgumentError(f"{function}: scan: lnT_range: expected finite low < high, got {r!r}")
+            if not (-100.0 <= a < b <= 100.0):
+                raise ArgumentError(f"{function}: scan: lnT_range: expected -100 <= low < high <= 100 "
+                                    f"(ln T*(1)), got {r!r}")
     if initial is not None and not isinstance(initial, Solution):
         raise ArgumentTypeError(f"{function}: initial: expected a Solution or None, got {type(initial).__name__}")
     return case

@@ -1040,6 +1040,11 @@ def validate_case(case: Any, where: str = "case") -> Case:
         key = None
     if key is not None and key in _VALID:
         return case
+    for f in dataclasses.fields(Case):
+        section = _SECTIONS.get(f.name)
+        if section is not None and not isinstance(getattr(case, f.name), section.cls):
+            raise ArgumentTypeError(f"{where}: case.{f.name}: expected a {section.cls.__name__}, got "
+                                    f"{type(getattr(case, f.name)).__name__} (change a case with case.replace)")
     rebuilt = _build_case(case.to_dict(), _Locator(where), default_name=case.name)
     if rebuilt.to_dict() != case.to_dict():
         raise CaseError(f"{where}: its values do not survive validation unchanged (set them with "

@@ -22,6 +22,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+from concurrent.futures.process import BrokenProcessPool
 from typer.core import TyperGroup
 
 from ._version import __version__
@@ -47,6 +48,8 @@ EXIT_INTERRUPTED = 130
 EXIT_INTERNAL = 70
 #: sysexits.h's EX_IOERR: the results could not be written (disk full, ...).
 EXIT_IO = 74
+#: sysexits.h's EX_TEMPFAIL: a worker process died; what is finished is kept for --resume.
+EXIT_WORKER = 75
 
 
 class _OneLineErrors(TyperGroup):
@@ -76,6 +79,10 @@ class _OneLineErrors(TyperGroup):
         except ClickException as exc:
             _err_line(one_line(exc.format_message()))
             sys.exit(exc.exit_code)
+        except BrokenProcessPool:
+            _err_line("a worker process died (killed, or out of memory); finished inclinations are kept: rerun "
+                      "with --resume")
+            sys.exit(EXIT_WORKER)
         except OSError as exc:  # the disk filled, a folder vanished, a device failed: not a defect, not bad input
             if os.environ.get("CHUTECLI_DEBUG") and not getattr(exc, "filename", None):
                 raise
@@ -281,6 +288,8 @@ def solve(
         _bad("--start", f"must be one of {', '.join(START_STRATEGIES)}; got {start!r}")
     if mdot is not None and not (np.isfinite(mdot) and mdot > 0):
         _bad("--mdot", f"must be a positive number; got {mdot!r}")
+    if mdot is not None and all_:
+        _bad("--all", "give --all (every state at the H/d) or --mdot (every state with a feed), not both")
     _grid_points(grid_points)
     case = _with_flow(_load(case_path, set_), theta, hd)
     if method is not None:
@@ -415,7 +424,11 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
         ("mean ν", f"{sol.nu_mean:.4f}", "depth-averaged volume fraction"),
         ("locked fraction", f"{sol.locked_fraction:.4f}", "share of the depth moving as a rigid block"),
         ("regime", sol.regime, ""),
-        ("converged", f"yes, residual {sol.residual_norm:.1e} in {sol.iterations} Newton steps", f"N = {sol.grid_points}"),
+        ("converged", f"yes, last relative change {sol.residual_norm:.1e} after {sol.iterations} Picard iterations"
+         if case.numerics.method == "picard" else
+         f"yes, residual {sol.residual_norm:.1e} in {sol.iterations} Newton steps",
+         f"N = {sol.grid_points}" + (" (the paper's rule: every change below 0.01 %)"
+                                     if case.numerics.method == "picard" else "")),
     ]
     if accuracy is not None:
         if accuracy.available:
@@ -476,7 +489,15 @@ def _parse_thetas(text: Optional[str], case):
         if not 0.0 < th < 90.0:
             raise typer.BadParameter(f"every inclination must lie in (0, 90) degrees; got {th:g}",
                                      param_hint="--theta")
-    return list(dict.fromkeys(thetas))  # a repeated inclination is computed once
+    thetas = list(dict.fromkeys(thetas))  # a repeated inclination is computed once
+    if len(thetas) > MAX_SWEEP_INCLINATIONS:
+        raise typer.BadParameter(f"at most {MAX_SWEEP_INCLINATIONS} inclinations in one sweep (each is a whole "
+                                 f"trace); got {len(thetas)}", param_hint="--theta")
+    return thetas
+
+
+#: A sweep of more inclinations is a study (chute study), with rows written as they arrive.
+MAX_SWEEP_INCLINATIONS = 200
 
 
 @app.command()
@@ -555,7 +576,7 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
                     _stage(str(msg))
                 bar.update(task, description=str(msg) + ("" if bar.tasks[0].completed else first_run))
                 if msg.startswith("resuming"):
-                    err.print(str(msg), highlight=False)
+                    err.print(str(msg), highlight=False, soft_wrap=True)
             result = sweep_cases(case, thetas, hd_range, n, jobs=jobs, overshoot=overshoot, progress=note,
                                  checkpoint=target, resume=resume)
     except SolverError as exc:  # no curve at any inclination
@@ -564,8 +585,11 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
         _fail(str(exc))
     except KeyboardInterrupt:
         err.print(f"interrupted: finished inclinations are kept in {target}/inclinations; rerun with --resume",
-                  highlight=False)
+                  highlight=False, soft_wrap=True)
         raise typer.Exit(EXIT_INTERRUPTED)
+    except BrokenProcessPool:
+        _fail("a worker process died (killed, or out of memory); finished inclinations are kept: rerun with "
+              "--resume", EXIT_WORKER)
     for th in result.theta_deg:
         folder.keep(inclination_folder(target, th))  # those reused by --resume are this run's too
     return result
@@ -659,6 +683,7 @@ def profiles(
         raise typer.BadParameter(f"expected comma-separated numbers, got {hd!r}", param_hint="--hd")
     if not depths or any(not (np.isfinite(a) and a > 0) for a in depths):
         raise typer.BadParameter(f"every H/d must be a positive number; got {hd!r}", param_hint="--hd")
+    depths = list(dict.fromkeys(depths))  # a repeated depth is solved once
     for a in depths:
         _with_flow(case, None, a)  # the bounds of a file's H/d
     from .workflows import MAX_PROFILE_DEPTHS
@@ -1005,7 +1030,8 @@ def study(
     total = len(spec.sets) * len(spec.theta_deg)
     with _writing(target, where) as folder:
         if resume and (target / "rows").exists():
-            folder.keep(target / "rows")
+            for part in (target / "rows").rglob("set-*.parquet"):  # the rows a resumed study reuses
+                folder.keep(part.parent, names=(part.name,))
         with err.status(f"study {study_path.name}: {len(spec.sets)} parameter sets × {len(spec.theta_deg)} "
                         f"inclinations …{_first_run_hint()}") as st:
             def note(msg):

@@ -489,8 +489,8 @@ def test_interrupted_sweep_keeps_finished_inclinations_and_resumes(tmp_path, mon
     assert result.exit_code == 130, (result.exit_code, result.stdout, result.stderr)
     assert calls == [15.5, 16.0]
     assert "interrupted" in plain(result.stderr) and "--resume" in plain(result.stderr)
-    # the finished inclination is complete, the other one absent, nothing half-written
-    assert sorted(p.name for p in out.iterdir()) == ["inclinations"]
+    # the finished inclination is complete (and in the manifest), the other one absent, nothing half-written
+    assert listing(out) == ["inclinations"]
     assert sorted(p.name for p in (out / "inclinations").iterdir()) == ["theta-15.5"]
     first = out / "inclinations" / "theta-15.5"
     assert sorted(p.name for p in first.iterdir()) == INCLINATION_FILES

@@ -392,3 +392,57 @@ def test_a_sweep_off_a_terminal_prints_one_line_per_stage(tmp_path):
     result = invoke(["sweep", "--theta", "16", "--hd", "9:10", *FAST, "--out", tmp_path / "o"])
     assert result.exit_code == 0, result.stderr
     assert "tracing θ = 16° (1 of 1)" in plain(result.stderr)
+
+
+# Found by the hostile run after the first fixes --------------------------------------------------------------
+
+def test_a_manifest_entry_through_a_symlink_out_of_the_folder_is_not_followed(tmp_path):
+    out, victim = tmp_path / "D", tmp_path / "victimdir"
+    victim.mkdir()
+    (victim / "victim.txt").write_text("keep me")
+    assert invoke(["solve", *FAST, "--out", out]).exit_code == 0
+    (out / "evil").symlink_to(victim)
+    (out / MANIFEST).write_text(json.dumps({"files": ["evil/victim.txt", "profile.csv", "summary.json"]}))
+    assert invoke(["solve", *FAST, "--theta", "17", "--out", out]).exit_code == 0
+    assert (victim / "victim.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("name", [MANIFEST, LOCK])
+def test_a_folder_in_place_of_the_manifest_or_the_lock_is_one_line(tmp_path, name):
+    out = tmp_path / "o"
+    (out / name).mkdir(parents=True)
+    assert name in one_error_line(invoke(["solve", *FAST, "--out", out]))
+    assert sorted(p.name for p in out.iterdir()) == [name]
+
+
+def test_a_folder_in_place_of_a_result_file_is_one_line_and_nothing_stays(tmp_path):
+    out = tmp_path / "o"
+    (out / "profile.csv").mkdir(parents=True)
+    result = invoke(["solve", *FAST, "--out", out])
+    assert one_error_line(result, code=74).startswith("error: cannot write the results")
+    assert sorted(p.name for p in out.iterdir()) == ["profile.csv"]
+
+
+def test_an_output_path_through_a_link_and_dotdot_is_the_one_the_system_means(tmp_path):
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    (tmp_path / "link").symlink_to(tmp_path / "a" / "b")
+    result = invoke(["solve", *FAST, "--out", f"{tmp_path}/link/../out"])
+    assert result.exit_code == 0, result.stderr
+    assert listing(tmp_path / "a" / "out") == ["profile.csv", "summary.json"]
+
+
+@pytest.mark.parametrize("args, option", [(["solve", "--all", "--mdot", "20"], "--all"),
+                                          (["fit", "--data", "x.csv", "--vary", "e_w,,Fr"], "--vary")])
+def test_contradictory_or_empty_options_are_refused(args, option):
+    assert option in one_error_line(invoke([*args, *FAST[:2]] if args[0] == "solve" else args))
+
+
+def test_api_wrong_types_are_type_errors_and_replaced_sections_are_caught():
+    case = chutecli.default_case()
+    for kwargs in ({"theta_deg": "x"}, {"H_over_d": [10]}, {"theta_deg": True}):
+        with pytest.raises(ArgumentTypeError):
+            chutecli.solve(case, **kwargs)
+    with pytest.raises(ArgumentTypeError, match=r"case\.material: expected a Material"):
+        chutecli.solve(dataclasses.replace(case, material=None))
+    with pytest.raises(ArgumentError, match="lnT_range"):
+        chutecli.solve(case, scan={"lnT_range": (-1e308, 1e308)})

@@ -113,9 +113,11 @@ PARAMETERS = {
 
 def parse_vary(text: str, bounds=()):
     """Parameters from ``"specularity,e_w"`` and ``["e_w=0.5:1", …]`` (ValueError with a message)."""
-    names = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not names:
+    names = [t.strip() for t in str(text).split(",")]
+    if not any(names):
         raise ValueError(f"expected a comma list of {', '.join(PARAMETERS)}; got {text!r}")
+    if not all(names):
+        raise ValueError(f"empty item in {text!r}")
     out = []
     for n in names:
         if n not in PARAMETERS:

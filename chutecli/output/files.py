@@ -34,6 +34,8 @@ import numpy as np
 from ..errors import OutputError
 
 STAGE_PREFIX = ".chute-tmp-"
+#: An exit code after which a run keeps what it finished, as after an interrupt (a worker process died).
+KEEP_PARTIAL_EXIT = 75
 MANIFEST = ".chute-manifest.json"
 LOCK = ".chute.lock"
 
@@ -100,7 +102,9 @@ class OutputFolder:
     """
 
     def __init__(self, root: Path, where: str):
-        self.root = Path(root)
+        # One resolution of the path for everything (``link/../out`` means what the OS makes of it,
+        # where the writers will write), so that no check and no write disagree about the folder.
+        self.root = Path(os.path.realpath(root))
         self.where = where
         self.written: set[str] = set()
         self.kept: set[str] = set()
@@ -110,6 +114,10 @@ class OutputFolder:
     # -- opening ---------------------------------------------------------------
     def __enter__(self) -> "OutputFolder":
         check_writable(self.root, self.where)
+        for name, kind in ((MANIFEST, "the manifest"), (LOCK, "the lock file")):
+            p = self.root / name
+            if (p.exists() or p.is_symlink()) and (p.is_dir() or p.is_symlink()):
+                raise OutputError(f"{self.where}: {name}, the name of {kind}, is taken by a folder or a link")
         self._make_folders()
         try:
             self._lock()
@@ -128,7 +136,7 @@ class OutputFolder:
     def _make_folders(self):
         """Create the folder level by level, remembering only the levels this process made."""
         missing = []
-        p = Path(os.path.abspath(self.root))
+        p = self.root
         while not p.exists():
             missing.append(p)
             p = p.parent
@@ -194,6 +202,11 @@ class OutputFolder:
                 continue
             for p in _stale(folder, ours):
                 shutil.rmtree(p, ignore_errors=True)
+            if folder.parent.name == "inclinations" and folder.name.startswith("theta-"):
+                try:
+                    folder.rmdir()  # an inclination whose run died before it finished: nothing left in it
+                except OSError:
+                    pass
 
     def _subfolders(self, prefix: str, parent: Path | None = None) -> list[Path]:
         parent = self.root if parent is None else parent
@@ -205,9 +218,20 @@ class OutputFolder:
     # -- during the run ----------------------------------------------------------
     def _relative(self, path: Path) -> str | None:
         try:
-            return Path(os.path.abspath(path)).relative_to(os.path.abspath(self.root)).as_posix()
+            return Path(os.path.realpath(path)).relative_to(self.root).as_posix()
         except ValueError:
             return None
+
+    def _inside(self, rel: str) -> Path | None:
+        """The file ``rel`` of the manifest, if it really lies in this folder (no ``..``, no link out)."""
+        if ".." in Path(rel).parts or Path(rel).is_absolute():
+            return None
+        path = self.root / rel
+        try:
+            Path(os.path.realpath(path.parent)).relative_to(self.root)
+        except ValueError:
+            return None
+        return path
 
     def record(self, path: Path):
         """Count a file as written by this run (if it lies in this folder)."""
@@ -230,7 +254,7 @@ class OutputFolder:
             code = getattr(exc, "exit_code", getattr(exc, "code", None)) if exc is not None else 0
             if exc is None or (code == 0 and not isinstance(exc, KeyboardInterrupt)):
                 self._commit()
-            elif isinstance(exc, KeyboardInterrupt) or code == 130:
+            elif isinstance(exc, KeyboardInterrupt) or code in (130, KEEP_PARTIAL_EXIT):
                 self._commit(remove=False)  # interrupted: what is finished stays, for --resume, and is listed
             else:
                 self._discard()
@@ -254,8 +278,8 @@ class OutputFolder:
         previous = self._previous()
         if remove:
             for rel in sorted(previous - ours):
-                path = self.root / rel
-                if ".." in Path(rel).parts or Path(rel).is_absolute():
+                path = self._inside(rel)
+                if path is None:
                     continue  # a manifest edited by hand: never reach outside the folder
                 if path.is_file() or path.is_symlink():
                     path.unlink(missing_ok=True)
@@ -275,8 +299,8 @@ class OutputFolder:
 
     def _prune(self, folder: Path):
         """Remove folders left empty, up to (not including) the root."""
-        root = Path(os.path.abspath(self.root))
-        folder = Path(os.path.abspath(folder))
+        root = self.root
+        folder = Path(os.path.realpath(folder))
         while folder != root and root in folder.parents:
             try:
                 folder.rmdir()
@@ -321,7 +345,9 @@ def staged_directory(target: Path):
     an atomic rename, so an interrupted or failed run leaves no partial files
     behind.  On an exception nothing is moved.
     """
-    target = Path(target)
+    # realpath: tempfile makes its names absolute by collapsing ``..`` as text, which disagrees with the
+    # system about ``link/../out``
+    target = Path(os.path.realpath(target))
     target.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=target))
     try:
@@ -338,7 +364,7 @@ def staged_directory(target: Path):
 
 def write_atomic(path: Path, text: str):
     """Write one text file via a temporary file and a rename."""
-    path = Path(path)
+    path = Path(os.path.realpath(Path(path).parent)) / Path(path).name
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
