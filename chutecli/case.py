@@ -50,10 +50,14 @@ __all__ = [
     "SOLVER_METHODS",
     "START_STRATEGIES",
     "Sweep",
+    "TRANSIENT_ENTRIES",
+    "TRANSIENT_INITIAL",
+    "Transient",
     "apply_overrides",
     "default_case",
     "dump_case_toml",
     "load_case",
+    "parse_feed_steps",
     "parse_theta_values",
 ]
 
@@ -65,6 +69,8 @@ __all__ = [
 FREE_SURFACE_CONDITIONS: tuple[str, ...] = ("force-balance", "asymptotic")
 START_STRATEGIES: tuple[str, ...] = ("loose", "dense")
 SOLVER_METHODS: tuple[str, ...] = ("newton", "picard")
+TRANSIENT_ENTRIES: tuple[str, ...] = ("dense", "loose")
+TRANSIENT_INITIAL: tuple[str, ...] = ("empty", "steady")
 
 #: Bases of paper table 2 (MODEL.md §2): δ [deg], e_w, φ′.
 BASE_PRESETS: dict[str, dict[str, float]] = {
@@ -294,6 +300,45 @@ class Sweep:
 
 
 @dataclass(frozen=True)
+class Transient:
+    """A transient run along a chute (``chute transient``).
+
+    Lengths are in particle diameters d and times in (d/g)^½, or in metres
+    and seconds with the ``_m``/``_s`` spellings, converted with the case's d
+    and g when the run is set up (give one spelling of each).  None: the
+    command's default.
+
+    Attributes
+    ----------
+    length, length_m : float or None
+        Chute length [d] or [m].
+    duration, duration_s : float or None
+        Simulated time [(d/g)^½] or [s].
+    output_interval, output_interval_s : float or None
+        Time between snapshots in xt.csv [(d/g)^½] or [s].
+    feed : str or None
+        Feed steps ``"TIME:FEED, ..."``: ṁ* from each time [(d/g)^½] on.
+    entry : str
+        One of :data:`TRANSIENT_ENTRIES`.
+    initial : str
+        One of :data:`TRANSIENT_INITIAL`.
+    cells : int
+        Finite-volume cells along the chute.
+    """
+
+    length: float | None = None
+    length_m: float | None = None
+    duration: float | None = None
+    duration_s: float | None = None
+    output_interval: float | None = None
+    output_interval_s: float | None = None
+    feed: str | None = None
+    entry: str = "dense"
+    initial: str = "empty"
+    cells: int = 1000
+
+
+@dataclass(frozen=True)
 class Case:
     """A fully resolved and validated chute problem.
 
@@ -305,7 +350,7 @@ class Case:
         Path of the file as given, or "<built-in>"; used in error messages.
     description : str
         Free text.
-    material, base, model, flow, numerics, output, sweep
+    material, base, model, flow, numerics, output, sweep, transient
         The sections of the case file.
     """
 
@@ -319,6 +364,7 @@ class Case:
     numerics: Numerics
     output: Output
     sweep: Sweep
+    transient: Transient
 
     def flow_parameters(
         self, theta_deg: float | None = None, H_over_d: float | None = None
@@ -413,6 +459,8 @@ class Case:
                     table["preset"] = label.removesuffix(_MODIFIED)
             for key, kspec in spec.keys.items():
                 value = getattr(obj, key)
+                if value is None:  # an optional key left to the command's default: TOML has no null
+                    continue
                 table[key] = list(value) if kspec.kind == "angles" else value
             out[section] = table
         return out
@@ -512,7 +560,17 @@ def _as_angles(value: Any) -> tuple[float, ...]:
     )
 
 
+def _as_feed(value: Any) -> str:
+    text = _as_string(value)
+    try:
+        parse_feed_steps(text)
+    except ValueError as exc:
+        raise _Invalid(str(exc)) from None
+    return text
+
+
 _KINDS: dict[str, Callable[[Any], Any]] = {
+    "feed": _as_feed,
     "number": _as_number,
     "integer": _as_integer,
     "bool": _as_bool,
@@ -634,6 +692,18 @@ def _depth_range_ordered(v: dict[str, Any]):
     )
 
 
+def _one_spelling(key: str):
+    # The SI spelling is converted with the case's d and g, so it cannot be a
+    # fixed-factor unit of the key; the two are separate keys, one allowed.
+    def check(v: dict[str, Any]):
+        si = f"{key}_m" if key == "length" else f"{key}_s"
+        if v[key] is None or v[si] is None:
+            return None
+        return (si, (si, key), f"conflicts with {key} (give only one of '{key}', '{si}')")
+
+    return check
+
+
 _F = Fraction
 _SECTIONS: dict[str, _Section] = {
     "material": _Section(
@@ -717,6 +787,22 @@ _SECTIONS: dict[str, _Section] = {
             "H_over_d_max": _Key("number", 60.0, _positive),
         },
         cross_checks=(_depth_range_ordered,),
+    ),
+    "transient": _Section(
+        Transient,
+        {
+            "length": _Key("number", None, _positive),
+            "length_m": _Key("number", None, _positive),
+            "duration": _Key("number", None, _positive),
+            "duration_s": _Key("number", None, _positive),
+            "output_interval": _Key("number", None, _positive),
+            "output_interval_s": _Key("number", None, _positive),
+            "feed": _Key("feed", None),
+            "entry": _Key("string", "dense", _one_of(lambda: TRANSIENT_ENTRIES)),
+            "initial": _Key("string", "empty", _one_of(lambda: TRANSIENT_INITIAL)),
+            "cells": _Key("integer", 1000, _above(2, inclusive=True)),
+        },
+        cross_checks=(_one_spelling("length"), _one_spelling("duration"), _one_spelling("output_interval")),
     ),
 }
 
@@ -1116,3 +1202,42 @@ def parse_theta_values(text: str) -> tuple[float, ...]:
     if len(values) > _MAX_ANGLES:
         raise ValueError(f"angle list {text!r} has more than {_MAX_ANGLES} values")
     return tuple(values)
+
+
+def parse_feed_steps(text: str) -> tuple[tuple[float, float], ...]:
+    """Parse a feed schedule ``"0:5, 60:19, 200:12"``: ṁ* = FEED from each TIME on.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated ``TIME:FEED`` pairs; times [(d/g)^½] increasing from
+        0, feeds ṁ* ≥ 0 [-].
+
+    Returns
+    -------
+    tuple of (float, float)
+
+    Raises
+    ------
+    ValueError
+        With a one-line reason.
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("expected 'TIME:FEED, TIME:FEED, ...', e.g. '0:5, 60:19'")
+    out: list[tuple[float, float]] = []
+    for item in text.split(","):
+        parts = item.split(":")
+        if len(parts) != 2:
+            raise ValueError(f"item {item.strip()!r}: expected TIME:FEED, e.g. '60:19'")
+        try:
+            t, q = float(_decimal(parts[0], text)), float(_decimal(parts[1], text))
+        except ValueError:
+            raise ValueError(f"item {item.strip()!r}: TIME and FEED must be finite numbers") from None
+        if q < 0:
+            raise ValueError(f"item {item.strip()!r}: the feed must be >= 0")
+        if out and t <= out[-1][0]:
+            raise ValueError(f"item {item.strip()!r}: times must increase")
+        out.append((t, q))
+    if out[0][0] != 0.0:
+        raise ValueError(f"the first time must be 0 (the feed from the start), got {out[0][0]:g}")
+    return tuple(out)

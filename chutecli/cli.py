@@ -887,6 +887,119 @@ def fit(
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
 
 
+# ---------------------------------------------------------------------------
+# transient: feed changes, entry conditions and fronts along a chute
+# ---------------------------------------------------------------------------
+
+@app.command()
+def transient(
+    case_path: CaseArg = None,
+    theta: ThetaOpt = None,
+    length: Annotated[Optional[float], typer.Option(
+        "--length", help="Chute length in particle diameters d. Default: [transient] length (or length_m), else "
+                         "2000.", show_default=False)] = None,
+    feed: Annotated[Optional[str], typer.Option(
+        "--feed", help="Feed steps 'TIME:FEED, ...', e.g. '0:5, 60:19, 200:12': ṁ* from each time (units "
+                       "√(d/g)) on; the first time 0. Default: [transient] feed.", show_default=False)] = None,
+    entry: Annotated[Optional[str], typer.Option(
+        "--entry", help="'dense' (the highest-hold-up stable state with the feed enters, as through a gate) or "
+                        "'loose' (the lowest, as falling from a hopper). Default: [transient] entry, else dense.",
+        show_default=False)] = None,
+    initial: Annotated[Optional[str], typer.Option(
+        "--initial", help="'empty' chute, or 'steady': the whole chute in the entry state of the first feed. "
+                          "Default: [transient] initial, else empty.", show_default=False)] = None,
+    duration: Annotated[Optional[float], typer.Option(
+        "--duration", help="Simulated time in units of √(d/g). Default: [transient] duration (or duration_s), "
+                           "else 10000.", show_default=False)] = None,
+    cells: Annotated[Optional[int], typer.Option(
+        "--cells", help="Finite-volume cells along the chute. Default: [transient] cells, else 1000.",
+        show_default=False)] = None,
+    every: Annotated[Optional[float], typer.Option(
+        "--every", help="Time between snapshots in xt.csv (outflow.csv: ten per snapshot), units √(d/g). "
+                        "Default: duration/200.", show_default=False)] = None,
+    hd: Annotated[Optional[str], typer.Option(
+        "--hd", help="H/d range MIN:MAX of the traced steady curves (the flux law). Default: the case's [sweep] "
+                     "range.", show_default=False)] = None,
+    grid_points: Annotated[Optional[int], typer.Option(
+        "--grid-points", "-n", min=3, help="Grid points across the layer for the traced curves; overrides "
+                                           "numerics.grid_points.", show_default=False)] = None,
+    set_: SetOpt = None,
+    out_dir: Annotated[Optional[Path], typer.Option(
+        "--out", help="Output folder. Default: ./chute-out/<case-name>-transient/.", show_default=False)] = None,
+    plot: Annotated[bool, typer.Option("--plot/--no-plot", help="Write xt.png and outflow.png.")] = True,
+):
+    """Simulate the chute in time: feed steps, dense or loose entry, fronts moving along it.
+
+    Mass balance ∂m_T*/∂t + ∂ṁ*/∂x = 0 with ṁ*(m_T*) from the steady curves traced at this θ (a
+    kinematic wave; the layer is taken as fully developed everywhere), solved by finite volumes.
+    Writes xt.csv, outflow.csv, fronts.csv, transient.json, xt.png and outflow.png.
+    """
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .analysis.curves import curves_for
+    from .analysis.transient import (ENTRY_CONDITIONS, INITIAL_CONDITIONS, TransientError, front_summary,
+                                     law_from_curves, settings_from_case, simulate)
+    from .output.transient_files import write_transient
+
+    case = _with_flow(_load(case_path, set_), theta, None)
+    for name, value, allowed in (("--entry", entry, ENTRY_CONDITIONS), ("--initial", initial, INITIAL_CONDITIONS)):
+        if value is not None and value not in allowed:
+            _fail(f"{name}: must be one of {', '.join(allowed)}; got {value!r}")
+    for name, value in (("--length", length), ("--duration", duration), ("--every", every), ("--cells", cells)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            _fail(f"{name}: must be a positive number; got {value!r}")
+    if cells is not None and cells < 3:
+        _fail(f"--cells: must be at least 3; got {cells}")
+    try:
+        settings = settings_from_case(case, length, duration, feed, entry, initial, cells, every)
+    except ValueError as exc:
+        _fail(f"--feed: {exc}" if feed is not None or "no feed" not in str(exc) else str(exc))
+    hd_range = _parse_hd_range(hd, case)
+    n = int(grid_points or case.numerics.grid_points)
+    th = case.flow.theta_deg
+    target = _check_target(out_dir if out_dir is not None else Path(case.output.directory) / f"{case.name}-transient")
+    with err.status(f"tracing the steady curves of {case.name} at θ = {th:g}° (H/d {hd_range[0]:g}–{hd_range[1]:g}, "
+                    f"N = {n}) …{_first_run_hint()}"):
+        traced = curves_for(case, [th], hd_range, n)[float(th)]
+    if traced is None:
+        _fail(f"no steady curve could be traced at θ = {th:g}° (H/d {hd_range[0]:g}–{hd_range[1]:g}, N = {n}); "
+              f"nothing written", EXIT_NOT_CONVERGED)
+    try:
+        law = law_from_curves(traced.points, th)
+        columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("t = {task.completed:.0f}"),
+                   TimeElapsedColumn())
+        with Progress(*columns, console=err, transient=True) as bar:
+            task = bar.add_task(f"transient θ = {th:g}°, {settings.cells} cells", total=settings.duration)
+            result = simulate(law, settings, progress=lambda t: bar.update(task, completed=t))
+    except TransientError as exc:
+        _fail(f"{exc}; nothing written", EXIT_NOT_CONVERGED)
+    info = {"H_over_d_range": list(hd_range), "grid_points": n, "branches": traced.branches, "jumps": traced.jumps}
+    written = write_transient(target, case, result, info, plot=plot and case.output.plot)
+    for note in result.notes:
+        err.print(f"[yellow]warning:[/] {escape(note)}", highlight=False)
+    final = result.final_state()
+    table = Table(title=f"{case.name}: fronts at θ = {th:g}° ({settings.entry} entry, initially {settings.initial})",
+                  title_justify="left", caption="speed (first to last seen) in √(g d), + down the chute; RH: median "
+                                                "Δṁ*/Δm_T* of the states either side; states at mid-life", caption_justify="left")
+    for col in ("front", "first seen t, x", "last seen t, x", "speed", "RH", "m_T* left → right", "branches"):
+        table.add_column(col, justify="right")
+    for f in front_summary(result.fronts):
+        table.add_row(str(f["front"]), f"{f['t_first']:.5g}, {f['x_first']:.4g}", f"{f['t_last']:.5g}, {f['x_last']:.4g}",
+                      f"{f['mean_speed']:.3g}", f"{f['speed_rh']:.3g}",
+                      f"{f['m_T_star_left']:.4g} → {f['m_T_star_right']:.4g}", f"{f['branch_left']} → {f['branch_right']}")
+    out.print(table)
+    if final is not None:
+        out.print(f"at t = {settings.duration:g}: the whole chute on branch {final['branch']}, m_T* = "
+                  f"{final['m_T_star']:.5g}, ṁ* = {final['mdot_star']:.5g}"
+                  f"{'' if result.steady_at_end() else ' (still changing)'}", highlight=False)
+    else:
+        out.print(f"at t = {settings.duration:g}: the chute is not in one uniform state (see xt.csv); outflow "
+                  f"ṁ* = {result.outflow['mdot_out'][-1]:.5g}", highlight=False)
+    out.print(f"mass balance: relative error {result.mass_error:.1e} over {result.steps} steps "
+              f"({result.seconds:.2f} s)", highlight=False)
+    out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
+
+
 def main(argv: Optional[list[str]] = None):
     """Console-script entry point."""
     app(args=argv)

@@ -41,7 +41,7 @@ def hd_range_for(holdups, case, margin=2.5):
 def case_key(case) -> str:
     """What a traced curve depends on in the case (not its name, flow or output)."""
     d = case.to_dict()
-    for section in ("output", "sweep", "flow", "name", "description"):
+    for section in ("output", "sweep", "flow", "transient", "name", "description"):
         d.pop(section, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 

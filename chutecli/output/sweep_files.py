@@ -53,7 +53,7 @@ COLUMN_NOTES = {
 def fingerprint(case, theta_deg, hd_range, grid_points, overshoot) -> str:
     """What an inclination's result depends on: a rerun with --resume reuses it only if equal."""
     d = case.to_dict()
-    for section in ("output", "sweep", "flow", "name", "description"):
+    for section in ("output", "sweep", "flow", "transient", "name", "description"):
         d.pop(section, None)
     key = json.dumps({"case": d, "theta": float(theta_deg), "hd": [float(v) for v in hd_range],
                       "n": int(grid_points), "overshoot": float(overshoot), "version": __version__},
