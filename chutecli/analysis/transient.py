@@ -155,6 +155,14 @@ class FluxLaw:
         m = np.asarray(m, dtype=float)
         return _hermite_array(self.M, self.Q, self.D, seg, m)
 
+    def slope(self, seg, m):
+        """dṁ*/dm_T* of the interpolant at the state (segment, m_T*) (scalars)."""
+        g = int(seg)
+        h = self.M[g + 1] - self.M[g]
+        t = min(max((m - self.M[g]) / h, 0.0), 1.0)
+        return float(((6 * t * t - 6 * t) * self.Q[g] + (3 * t * t - 4 * t + 1) * h * self.D[g]
+                      + (-6 * t * t + 6 * t) * self.Q[g + 1] + (3 * t * t - 2 * t) * h * self.D[g + 1]) / h)
+
     def locate(self, piece, m):
         """Segment of piece ``piece`` holding hold-up m (clipped to the piece's range)."""
         a, b = self.first[piece], self.last[piece]
@@ -763,11 +771,13 @@ def simulate(law: FluxLaw, settings: Settings, initial=None, progress=None, max_
 # ---------------------------------------------------------------------------
 
 #: A front: a change of hold-up of at least FRONT_JUMP of the largest hold-up
-#: in the chute, completed within FRONT_WIDTH cells.  Godunov's scheme keeps a
-#: shock within a few cells at any time; a rarefaction spreads with time and
-#: stops counting once it is wider than that.
+#: in the chute, completed within FRONT_WIDTH cells, across which the
+#: characteristics converge (dṁ*/dm_T* upstream ≥ downstream: a shock, not a
+#: fan).  Godunov's scheme keeps a shock within a few cells at any time — more
+#: for weak shocks, whose characteristics converge slowly — while a fan spreads.
 FRONT_JUMP = 0.05
-FRONT_WIDTH = 4
+FRONT_WIDTH = 12
+FRONT_REACH = 4
 
 
 def find_fronts(law, x, m, seg):
@@ -778,7 +788,7 @@ def find_fronts(law, x, m, seg):
         return []
     q = law.flux(seg, m)
     dm = np.diff(m)
-    small = 0.2 * FRONT_JUMP * top  # interfaces that take part in a front
+    small = 0.1 * FRONT_JUMP * top  # interfaces that take part in a front
     fronts = []
     i = 0
     while i < n - 1:
@@ -789,8 +799,10 @@ def find_fronts(law, x, m, seg):
         j = i
         while j + 1 < n - 1 and np.sign(dm[j + 1]) == sign and abs(dm[j + 1]) > small:
             j += 1
-        a, b = max(i - 1, 0), min(j + 2, n - 1)  # cells just outside the transition
-        if (j - i + 1) <= FRONT_WIDTH and abs(m[b] - m[a]) >= FRONT_JUMP * top:
+        # the states either side: FRONT_REACH cells beyond the transition, out of a weak shock's tails
+        a, b = max(i - FRONT_REACH, 0), min(j + 1 + FRONT_REACH, n - 1)
+        converging = law.slope(seg[a], m[a]) >= law.slope(seg[b], m[b]) - 1e-9 * (1.0 + abs(q[a]))
+        if (j - i + 1) <= FRONT_WIDTH and abs(m[b] - m[a]) >= FRONT_JUMP * top and converging:
             mid = 0.5 * (m[a] + m[b])
             xs = x[a]
             for c in range(a, b):

@@ -35,7 +35,7 @@ COLUMN_NOTES = {
         "speed": "dx/dt since the previous snapshot [(g d)^0.5], positive down the chute (nan when first seen)",
         "speed_rh": "Rankine-Hugoniot speed (mdot_right - mdot_left)/(m_T_right - m_T_left) of the states either "
                     "side [(g d)^0.5]",
-        "m_T_star_left": "hold-up upstream of the front (two cells out)", "mdot_star_left": "its flow rate",
+        "m_T_star_left": "hold-up upstream of the front, four cells beyond its transition", "mdot_star_left": "its flow rate",
         "branch_left": "its branch", "m_T_star_right": "hold-up downstream", "mdot_star_right": "its flow rate",
         "branch_right": "its branch",
     },
