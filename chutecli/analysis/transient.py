@@ -41,12 +41,18 @@ Scheme (conservative finite volumes, first order, uniform cells).
   nearest to the flux at the end of the piece it left (the smallest jump in
   outflow seen by its neighbours).  No piece at that hold-up: the run stops
   with an error (the traced range is too small), never a guess.
-- Entry: a ghost cell in the state chosen by the entry condition (dense: the
-  highest-hold-up stable state with the feed, loose: the lowest); the flux in
-  is the interface flux above, capped at the feed (the hopper cannot deliver
-  more than it is given; less enters when waves from the chute reach the
-  entry, and ``mdot_in`` reports what did enter).  Free outflow at the exit
-  (the last cell's own flux).
+- Entry: the feed is what enters (feed control: the hopper delivers it
+  whatever the chute does), on the state the entry condition chooses (dense:
+  the highest-hold-up stable state with that feed, loose: the lowest; the
+  nearest stable state, with a note, if none carries it).  Since a cell keeps
+  its piece, that choice acts where the entering material makes new states:
+  the initial steady chute (``initial = "steady"``); material entering a
+  flowing chute joins the state of the first cell, and it is pushed onto
+  another piece only when its hold-up leaves its own.  (A ghost cell in the
+  entry state with a Riemann flux at x = 0 was tried first: when a front
+  moving up the chute reaches the entry it chokes the feed, e.g. a dense
+  chute at ṁ* = 1.6 fed 4.1 from a loose ghost at 15° took 1.6 for ever.)
+  Free outflow at the exit (the last cell's own flux).
 - Time step: CFL number 0.9 on the largest wave speed across each interface
   (the largest |dṁ*/dm_T*| of the interpolant over the segments the interface
   spans, and |s| at phase boundaries); the Godunov scheme is monotone for
@@ -403,8 +409,8 @@ def _relocate(M, Q, D, seg_piece, seg_stable, first, last, g, m):
 
 
 @_jit
-def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_stable, seg_speed, first, last,
-             cfl, max_steps, fluxes):
+def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_stable, seg_speed, first, last, cfl,
+             max_steps, fluxes):
     """Step the cells from t to t_end.
 
     Returns (status, t reached, ∫F_in dt, ∫F_out dt, steps, bad cell); status 0
@@ -412,17 +418,16 @@ def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_sta
     ``fluxes`` is work space of n + 1 interface fluxes.
     """
     n = len(m)
-    f_in_state = _hermite(M, Q, D, g_in, m_in)
     int_in = 0.0
     int_out = 0.0
     steps = 0
     while t < t_end:
         if steps >= max_steps:
             return 1, t, int_in, int_out, steps, -1
-        fl = f_in_state
         fr = _hermite(M, Q, D, seg[0], m[0])
-        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, fl, seg[0], m[0], fr)
-        fluxes[0] = min(f, feed)
+        # the entering material's waves: as if a cell in the entry state stood upstream
+        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, feed, seg[0], m[0], fr)
+        fluxes[0] = feed
         for i in range(n - 1):
             fl = fr
             gl = seg[i]
@@ -703,12 +708,7 @@ def simulate(law: FluxLaw, settings: Settings, initial=None, progress=None, max_
         return float(np.sum(m) * dx)
 
     def instant_flux():
-        e = entries[max(tk for tk in entries if tk <= t)]
-        fr = float(law.flux(seg[0], m[0]))
-        fl = float(law.flux(e.seg, e.m_T_star))
-        f, _ = _interface(law.M, law.Q, law.seg_piece, law.seg_speed, e.seg, e.m_T_star, fl, int(seg[0]),
-                          float(m[0]), fr)
-        return min(f, e.feed), float(law.flux(seg[-1], m[-1]))
+        return entries[settings.feed[0][0]].mdot_star, float(law.flux(seg[-1], m[-1]))
 
     t = 0.0
     snaps_t, snaps_m, snaps_g = [0.0], [m.copy()], [seg.copy()]
@@ -724,9 +724,10 @@ def simulate(law: FluxLaw, settings: Settings, initial=None, progress=None, max_
     k_sample = 0
     for stop in stops:
         e = entries[max(tk for tk in entries if tk <= t + 1e-12 * (1 + t))]
-        status, t_new, a_in, a_out, k, bad = _advance(m, seg, t, stop, dx, e.feed, e.seg, e.m_T_star, law.M, law.Q,
-                                                      law.D, law.seg_piece, law.seg_stable, law.seg_speed,
-                                                      law.first, law.last, CFL, max_steps - steps, work)
+        status, t_new, a_in, a_out, k, bad = _advance(m, seg, t, stop, dx, e.mdot_star, e.seg, e.m_T_star,
+                                                      law.M, law.Q, law.D,
+                                                      law.seg_piece, law.seg_stable, law.seg_speed, law.first,
+                                                      law.last, CFL, max_steps - steps, work)
         steps += k
         acc_in += a_in
         acc_out += a_out
@@ -770,13 +771,15 @@ def simulate(law: FluxLaw, settings: Settings, initial=None, progress=None, max_
 # Fronts
 # ---------------------------------------------------------------------------
 
-#: A front: a change of hold-up of at least FRONT_JUMP of the largest hold-up
-#: in the chute, completed within FRONT_WIDTH cells, across which the
+#: A front: a change of hold-up or of flow rate of at least FRONT_JUMP of the
+#: largest in the chute (a jump between pieces can change ṁ* much more than
+#: m_T*), completed within FRONT_WIDTH cells, across which the
 #: characteristics converge (dṁ*/dm_T* upstream ≥ downstream: a shock, not a
-#: fan).  Godunov's scheme keeps a shock within a few cells at any time — more
-#: for weak shocks, whose characteristics converge slowly — while a fan spreads.
+#: fan, which the convergence test excludes).  Godunov's scheme keeps a shock
+#: within a few cells, but within 20 or more where the characteristic speeds
+#: either side differ little (15°, 0.99 against 0.72 across a shock of speed 0.86).
 FRONT_JUMP = 0.05
-FRONT_WIDTH = 12
+FRONT_WIDTH = 32
 FRONT_REACH = 4
 
 
@@ -787,6 +790,7 @@ def find_fronts(law, x, m, seg):
     if n < 3 or top <= 0:
         return []
     q = law.flux(seg, m)
+    top_q = float(np.max(np.abs(q)))
     dm = np.diff(m)
     small = 0.1 * FRONT_JUMP * top  # interfaces that take part in a front
     fronts = []
@@ -802,7 +806,8 @@ def find_fronts(law, x, m, seg):
         # the states either side: FRONT_REACH cells beyond the transition, out of a weak shock's tails
         a, b = max(i - FRONT_REACH, 0), min(j + 1 + FRONT_REACH, n - 1)
         converging = law.slope(seg[a], m[a]) >= law.slope(seg[b], m[b]) - 1e-9 * (1.0 + abs(q[a]))
-        if (j - i + 1) <= FRONT_WIDTH and abs(m[b] - m[a]) >= FRONT_JUMP * top and converging:
+        big = abs(m[b] - m[a]) >= FRONT_JUMP * top or abs(q[b] - q[a]) >= FRONT_JUMP * top_q
+        if (j - i + 1) <= FRONT_WIDTH and big and converging:
             mid = 0.5 * (m[a] + m[b])
             xs = x[a]
             for c in range(a, b):
@@ -817,38 +822,47 @@ def find_fronts(law, x, m, seg):
     return fronts
 
 
+#: A front missing from up to this many snapshots in a row (its profile briefly
+#: wider than FRONT_WIDTH, or a state either side briefly not on a plateau) keeps its id.
+FRONT_GAP = 3
+
+
 def track_fronts(result: Result):
     """Fronts of every snapshot, linked in time: each with an id and its measured speed.
 
-    A front at one snapshot continues one of the previous snapshot whose
-    Rankine–Hugoniot prediction x + s Δt lands within 3 cells plus a quarter of
-    the predicted travel; its measured speed is then Δx/Δt (nan for a new front).
+    A front continues one seen in the last FRONT_GAP snapshots, with the same
+    sign of jump, whose Rankine–Hugoniot prediction x + s Δt lands within 3
+    cells plus a quarter of the predicted travel; its measured speed is then
+    Δx/Δt since it was last seen (nan for a new front).
     """
-    rows, previous, next_id = [], [], 0
+    rows, active, next_id = [], {}, 0
     dx = result.dx
     for k, t in enumerate(result.t):
         current = []
         for f in find_fronts(result.law, result.x, result.m[k], result.seg[k]):
             f = {"t": float(t), "front": -1, **f, "speed": float("nan")}
-            if k > 0:
-                dt = t - result.t[k - 1]
-                best = None
-                for p in previous:
-                    pred = p["x"] + p["speed_rh"] * dt
-                    gap = abs(f["x"] - pred)
-                    if gap <= 3 * dx + 0.25 * abs(p["speed_rh"]) * dt and np.sign(
-                            f["m_T_star_right"] - f["m_T_star_left"]) == np.sign(
-                            p["m_T_star_right"] - p["m_T_star_left"]) and (best is None or gap < best[0]):
-                        best = (gap, p)
-                if best is not None:
-                    f["front"] = best[1]["front"]
-                    f["speed"] = (f["x"] - best[1]["x"]) / dt
-            if f["front"] < 0:
+            sign = np.sign(f["m_T_star_right"] - f["m_T_star_left"])
+            best = None
+            for fid, (kp, p) in active.items():
+                if any(c["front"] == fid for c in current):
+                    continue
+                dt = t - p["t"]
+                gap = abs(f["x"] - (p["x"] + p["speed_rh"] * dt))
+                if (gap <= 3 * dx + 0.25 * abs(p["speed_rh"]) * dt
+                        and sign == np.sign(p["m_T_star_right"] - p["m_T_star_left"])
+                        and (best is None or gap < best[0])):
+                    best = (gap, fid, p)
+            if best is not None:
+                f["front"] = best[1]
+                f["speed"] = (f["x"] - best[2]["x"]) / (t - best[2]["t"])
+            else:
                 f["front"] = next_id
                 next_id += 1
             current.append(f)
+        for f in current:
+            active[f["front"]] = (k, f)
+        active = {fid: v for fid, v in active.items() if k - v[0] <= FRONT_GAP}
         rows += current
-        previous = current
     return rows
 
 
