@@ -31,7 +31,10 @@ Scheme (conservative finite volumes, first order, uniform cells).
   s = Δṁ*/Δm_T* (the left flux if s ≥ 0, else the right).  No states of any
   other piece appear inside it: under the piece-keeping rule no cell changes
   piece unless it must, so a front between two pieces is a jump, not a fan
-  through the states in between.
+  through the states in between.  That the jump joins the two given states
+  directly is the model's kinetic relation (chosen, not derived: the
+  fully developed states say nothing about the inside of a front); with it
+  this flux is the exact Riemann solution at x/t = 0.
 - Piece-keeping rule.  After each update a cell keeps its piece while its
   hold-up lies in the piece's range (hold-up is conserved, so a cell only
   changes piece at fixed m_T*).  When the hold-up leaves the range the state
@@ -55,8 +58,9 @@ Scheme (conservative finite volumes, first order, uniform cells).
   Free outflow at the exit (the last cell's own flux).
 - Time step: CFL number 0.9 on the largest wave speed across each interface
   (the largest |dṁ*/dm_T*| of the interpolant over the segments the interface
-  spans, and |s| at phase boundaries); the Godunov scheme is monotone for
-  CFL ≤ 1.  Steps stop exactly at feed changes and output times.
+  spans, and |s| at phase boundaries), the entry counted as an interface
+  between the entry state and the first cell; the Godunov scheme is monotone
+  for CFL ≤ 1.  Steps stop exactly at feed changes and output times.
 - Mass: every update is in flux form, so Σ m_i Δx changes by exactly
   Δt (F_in − F_out) up to round-off.
 
@@ -629,9 +633,10 @@ class Result:
     def branch(self, k):
         return self.law.seg_branch[self.seg[k]]
 
-    def regime(self, k):
-        return [EXTRAPOLATED if (mi < self.law.m_traced_min and self.law.seg_regime[g] == EXTRAPOLATED)
-                else ("empty" if mi <= 0.0 else self.law.seg_regime[g]) for g, mi in zip(self.seg[k], self.m[k])]
+    def regime(self, k=slice(None)):
+        """Regime of each cell's state (snapshot k, or all): the segment's, 'empty' at m_T* = 0."""
+        names = np.asarray(self.law.seg_regime, dtype=object)[self.seg[k]]
+        return np.where(self.m[k] <= 0.0, "empty", names)
 
     def final_state(self, rel=1e-3):
         """The uniform final state {m_T_star, mdot_star, branch} or None if the chute is not uniform."""

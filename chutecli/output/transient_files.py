@@ -45,13 +45,11 @@ COLUMN_NOTES = {
 def xt_frame(result):
     import pandas as pd
 
-    n = len(result.x)
-    parts = []
-    for k, t in enumerate(result.t):
-        parts.append(pd.DataFrame({"t": np.full(n, t), "x": result.x, "m_T_star": result.m[k],
-                                   "mdot_star": result.mdot(k), "branch": result.branch(k),
-                                   "regime": result.regime(k)}))
-    return pd.concat(parts, ignore_index=True)[XT_COLUMNS]
+    n, k = len(result.x), len(result.t)
+    seg, m = result.seg.ravel(), result.m.ravel()
+    return pd.DataFrame({"t": np.repeat(result.t, n), "x": np.tile(result.x, k), "m_T_star": m,
+                         "mdot_star": result.law.flux(seg, m), "branch": result.law.seg_branch[seg],
+                         "regime": result.regime().ravel()})[XT_COLUMNS]
 
 
 def outflow_frame(result):
@@ -118,14 +116,19 @@ def xt_figure(result, title=""):
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 5), sharey=True, constrained_layout=True)
     x, t = result.x, result.t
-    pc = axes[0].pcolormesh(x, t, result.m, shading="nearest", cmap="viridis")
+    # imshow, not pcolormesh: cells and snapshots are (nearly) uniform, and it draws 10^5–10^6 cells at once
+    dxh = 0.5 * (x[1] - x[0]) if len(x) > 1 else 0.5
+    dth = 0.5 * (t[-1] - t[0]) / max(len(t) - 1, 1)
+    extent = (x[0] - dxh, x[-1] + dxh, t[0] - dth, t[-1] + dth)
+    pc = axes[0].imshow(result.m, origin="lower", aspect="auto", extent=extent, cmap="viridis",
+                        interpolation="nearest")
     fig.colorbar(pc, ax=axes[0], label=r"hold-up $m_T^*$")
     branches = np.array([result.branch(k) for k in range(len(t))])
     labels = sorted(set(branches.ravel().tolist()))
     index = np.searchsorted(labels, branches)
     cmap = ListedColormap([plt.get_cmap("tab10")(i % 10) for i in range(len(labels))])
-    bn = axes[1].pcolormesh(x, t, index, shading="nearest", cmap=cmap,
-                            norm=BoundaryNorm(np.arange(len(labels) + 1) - 0.5, len(labels)))
+    bn = axes[1].imshow(index, origin="lower", aspect="auto", extent=extent, cmap=cmap, interpolation="nearest",
+                        norm=BoundaryNorm(np.arange(len(labels) + 1) - 0.5, len(labels)))
     cb = fig.colorbar(bn, ax=axes[1], ticks=range(len(labels)), label="branch")
     cb.ax.set_yticklabels([str(b) for b in labels])
     if result.fronts:
