@@ -891,28 +891,32 @@ def fit(
 # transient: feed changes, entry conditions and fronts along a chute
 # ---------------------------------------------------------------------------
 
+#: Most cell values (snapshots × cells) a transient run keeps for xt.csv: 5e7 doubles are 400 MB.
+MAX_XT_VALUES = 5e7
+
+
 @app.command()
 def transient(
     case_path: CaseArg = None,
     theta: ThetaOpt = None,
     length: Annotated[Optional[float], typer.Option(
-        "--length", help="Chute length in particle diameters d. Default: [transient] length (or length_m), else "
-                         "2000.", show_default=False)] = None,
+        "--length", help="Chute length in particle diameters d. Default: the case's transient.length "
+                         "(or transient.length_m), else 2000.", show_default=False)] = None,
     feed: Annotated[Optional[str], typer.Option(
         "--feed", help="Feed steps 'TIME:FEED, ...', e.g. '0:5, 60:19, 200:12': ṁ* from each time (units "
-                       "√(d/g)) on; the first time 0. Default: [transient] feed.", show_default=False)] = None,
+                       "√(d/g)) on; the first time 0. Default: the case's transient.feed.", show_default=False)] = None,
     entry: Annotated[Optional[str], typer.Option(
         "--entry", help="'dense' (the highest-hold-up stable state with the feed enters, as through a gate) or "
-                        "'loose' (the lowest, as falling from a hopper). Default: [transient] entry, else dense.",
+                        "'loose' (the lowest, as falling from a hopper). Default: transient.entry, else dense.",
         show_default=False)] = None,
     initial: Annotated[Optional[str], typer.Option(
         "--initial", help="'empty' chute, or 'steady': the whole chute in the entry state of the first feed. "
-                          "Default: [transient] initial, else empty.", show_default=False)] = None,
+                          "Default: transient.initial, else empty.", show_default=False)] = None,
     duration: Annotated[Optional[float], typer.Option(
-        "--duration", help="Simulated time in units of √(d/g). Default: [transient] duration (or duration_s), "
+        "--duration", help="Simulated time in units of √(d/g). Default: transient.duration (or duration_s), "
                            "else 10000.", show_default=False)] = None,
     cells: Annotated[Optional[int], typer.Option(
-        "--cells", help="Finite-volume cells along the chute. Default: [transient] cells, else 1000.",
+        "--cells", help="Finite-volume cells along the chute. Default: transient.cells, else 1000.",
         show_default=False)] = None,
     every: Annotated[Optional[float], typer.Option(
         "--every", help="Time between snapshots in xt.csv (outflow.csv: ten per snapshot), units √(d/g). "
@@ -930,8 +934,10 @@ def transient(
 ):
     """Simulate the chute in time: feed steps, dense or loose entry, fronts moving along it.
 
-    Mass balance ∂m_T*/∂t + ∂ṁ*/∂x = 0 with ṁ*(m_T*) from the steady curves traced at this θ (a
-    kinematic wave; the layer is taken as fully developed everywhere), solved by finite volumes.
+    Mass balance ∂m_T*/∂t + ∂ṁ*/∂x = 0 with ṁ*(m_T*) from the steady curves traced at this θ.
+
+    A kinematic wave: the layer is taken as fully developed everywhere.  Finite volumes, Godunov.
+
     Writes xt.csv, outflow.csv, fronts.csv, transient.json, xt.png and outflow.png.
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -954,6 +960,10 @@ def transient(
         settings = settings_from_case(case, length, duration, feed, entry, initial, cells, every)
     except ValueError as exc:
         _fail(f"--feed: {exc}" if feed is not None or "no feed" not in str(exc) else str(exc))
+    snapshots = settings.duration / settings.output_interval + 1
+    if snapshots * settings.cells > MAX_XT_VALUES:
+        _fail(f"--every: {snapshots:.3g} snapshots of {settings.cells} cells would keep {snapshots * settings.cells:.3g} "
+              f"hold-ups in memory and in xt.csv (at most {MAX_XT_VALUES:.0e}); give a larger --every")
     hd_range = _parse_hd_range(hd, case)
     n = int(grid_points or case.numerics.grid_points)
     th = case.flow.theta_deg

@@ -273,6 +273,7 @@ def test_cli_transient_writes_its_files(tmp_path, traced16):
     (["--feed", "0:17", "--entry", "gate"], "--entry"),
     (["--feed", "0:17", "--initial", "full"], "--initial"),
     (["--feed", "0:17", "--length", "-3"], "--length"),
+    (["--feed", "0:17", "--every", "1e-4"], "--every"),
     ([], "--feed"),
 ])
 def test_cli_transient_bad_options_are_one_line(tmp_path, monkeypatch, options, name):
@@ -295,3 +296,38 @@ def test_cli_transient_bad_case_section_names_the_key(tmp_path, monkeypatch):
     lines = err_lines(result)
     assert len(lines) == 1 and f"{case}: transient.feed" in lines[0], lines
     assert_nothing_written(tmp_path, out, {"bad.toml"})
+
+
+def test_case_section_si_spellings_convert_with_d_and_g(smooth_case):
+    from chutecli.case import apply_overrides
+
+    case = apply_overrides(smooth_case, ["transient.length_m=1.4", "transient.duration_s=2", "transient.feed=0:5",
+                                         "transient.entry=loose"])
+    s = tr.settings_from_case(case)
+    # d = 0.1 cm: 1.4 m = 1400 d; g = 981 cm/s²: (d/g)^½ = (0.1/981)^½ s, so 2 s = 2 (981/0.1)^½
+    assert s.length == pytest.approx(1400.0, rel=1e-12)
+    assert s.duration == pytest.approx(2.0 * (981.0 / 0.1) ** 0.5, rel=1e-12)
+    assert (s.feed, s.entry, s.initial, s.cells) == (((0.0, 5.0),), "loose", "empty", 1000)
+    assert tr.settings_from_case(case, length=10.0, entry="dense").length == 10.0
+
+
+def test_compiled_step_loop_equals_its_python_source(traced16, law16):
+    # the numba kernel and the Python it is compiled from, step for step (the fallback without numba)
+    if not hasattr(tr._advance, "py_func"):
+        pytest.skip("kernels are off: only the Python loop exists")
+    n = 40
+    x = np.arange(n)
+    m0 = np.where(x < 10, 7.5, 4.9)
+    loose, dense, _ = _stable_branches(traced16)
+    seg0 = np.array([law16.locate(_piece_of_branch(law16, v, dense if v > 6 else loose), v) for v in m0])
+    e = tr.entry_state(law16, 19.0, "dense")
+    runs = []
+    for fn in (tr._advance, tr._advance.py_func):
+        m, seg = m0.copy(), seg0.copy()
+        out = fn(m, seg, 0.0, 40.0, 2.0, e.mdot_star, e.seg, e.m_T_star, law16.M, law16.Q, law16.D, law16.seg_piece,
+                 law16.seg_stable, law16.seg_speed, law16.first, law16.last, tr.CFL, 10**6, np.empty(n + 1))
+        runs.append((m, seg, out))
+    (m1, s1, o1), (m2, s2, o2) = runs
+    assert o1[0] == o2[0] == 0 and o1[4] == o2[4] > 10
+    assert np.array_equal(s1, s2)
+    assert np.allclose(m1, m2, rtol=1e-13, atol=0)
