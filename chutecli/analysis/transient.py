@@ -294,7 +294,7 @@ def law_from_curves(points, theta_deg, extend_to_zero=True) -> FluxLaw:
     than 1e-10 relative in m_T* to the previous one are dropped (the seed and
     the range boundary can coincide).
     """
-    rows = [r for r in points if float(r["theta_deg"]) == float(theta_deg)] or list(points)
+    rows = [r for r in points if float(r["theta_deg"]) == float(theta_deg)]
     if not rows:
         raise TransientError(f"no traced states at θ = {theta_deg:g}°")
     pieces = []
