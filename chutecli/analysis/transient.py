@@ -58,7 +58,10 @@ Scheme (conservative finite volumes, first order, uniform cells).
   Free outflow at the exit (the last cell's own flux).
 - Time step: CFL number 0.9 on the largest wave speed across each interface
   (the largest |dṁ*/dm_T*| of the interpolant over the segments the interface
-  spans, and |s| at phase boundaries), the entry counted as an interface
+  spans, and |s| at phase boundaries up to the steepest slope of the whole
+  law: a jump between two pieces at nearly one hold-up has an unbounded s,
+  which would stall the run, while the cap still limits the change of a
+  cell's hold-up per step to 0.9 Δṁ*/max|dṁ*/dm_T*|), the entry counted as an interface
   between the entry state and the first cell; the Godunov scheme is monotone
   for CFL ≤ 1.  Steps stop exactly at feed changes and output times.
 - Mass: every update is in flux form, so Σ m_i Δx changes by exactly
@@ -360,8 +363,12 @@ def _hermite(M, Q, D, g, m):
 
 
 @_jit
-def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr):
-    """(flux, largest wave speed) across one interface; see the module docstring."""
+def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr, speed_cap):
+    """(flux, largest wave speed) across one interface; see the module docstring.
+
+    A jump between pieces at nearly one hold-up has an unbounded speed Δṁ*/Δm_T*;
+    it counts for the time step only up to ``speed_cap``.
+    """
     if seg_piece[gl] == seg_piece[gr]:
         a, b = (gl, gr) if gl <= gr else (gr, gl)
         speed = 0.0
@@ -382,8 +389,8 @@ def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr):
     speed = max(seg_speed[gl], seg_speed[gr])
     if mr != ml:
         s = (fr - fl) / (mr - ml)
-        if abs(s) > speed:
-            speed = abs(s)
+        if min(abs(s), speed_cap) > speed:
+            speed = min(abs(s), speed_cap)
         return (fl if s >= 0.0 else fr), speed
     return fl, speed
 
@@ -415,6 +422,10 @@ def _relocate(M, Q, D, seg_piece, seg_stable, first, last, g, m):
 @_jit
 def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_stable, seg_speed, first, last, cfl,
              max_steps, fluxes):
+    speed_cap = 0.0
+    for g in range(len(seg_speed)):
+        if seg_speed[g] > speed_cap:
+            speed_cap = seg_speed[g]
     """Step the cells from t to t_end.
 
     Returns (status, t reached, ∫F_in dt, ∫F_out dt, steps, bad cell); status 0
@@ -430,7 +441,7 @@ def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_sta
             return 1, t, int_in, int_out, steps, -1
         fr = _hermite(M, Q, D, seg[0], m[0])
         # the entering material's waves: as if a cell in the entry state stood upstream
-        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, feed, seg[0], m[0], fr)
+        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, feed, seg[0], m[0], fr, speed_cap)
         fluxes[0] = feed
         for i in range(n - 1):
             fl = fr
@@ -441,7 +452,7 @@ def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_sta
                 f = min(fl, fr) if m[i] <= m[i + 1] else max(fl, fr)
                 v = seg_speed[gl]
             else:
-                f, v = _interface(M, Q, seg_piece, seg_speed, gl, m[i], fl, gr, m[i + 1], fr)
+                f, v = _interface(M, Q, seg_piece, seg_speed, gl, m[i], fl, gr, m[i + 1], fr, speed_cap)
             fluxes[i + 1] = f
             if v > vmax:
                 vmax = v
