@@ -331,3 +331,17 @@ def test_compiled_step_loop_equals_its_python_source(traced16, law16):
     assert o1[0] == o2[0] == 0 and o1[4] == o2[4] > 10
     assert np.array_equal(s1, s2)
     assert np.allclose(m1, m2, rtol=1e-13, atol=0)
+
+
+def test_feed_dropped_while_a_dense_front_is_in_the_chute(traced16, law16):
+    # The draining dense layer reaches the loose hold-up ahead of it from the other piece: a jump
+    # at nearly one hold-up, whose Rankine–Hugoniot speed is unbounded.  That once stalled the time
+    # step (2e6 steps in 100 √(d/g)); the run must finish, conserve mass, and end on one state.
+    loose, _, _ = _stable_branches(traced16)
+    settings = tr.Settings(length=200.0, duration=800.0, feed=((0.0, 17.0), (10.0, 19.5), (150.0, 17.0)),
+                           entry="loose", initial="steady", cells=100, output_interval=50.0)
+    res = tr.simulate(law16, settings, max_steps=200_000)
+    assert res.mass_error < 1e-12
+    # the dense layer behind the front drains onto the loose piece: the chute ends loose again
+    assert res.final_state()["branch"] == loose and res.steady_at_end()
+    assert res.final_state()["m_T_star"] == pytest.approx(_holdup_on_branch(traced16, loose, 17.0), rel=2e-3)
