@@ -58,10 +58,11 @@ Scheme (conservative finite volumes, first order, uniform cells).
   Free outflow at the exit (the last cell's own flux).
 - Time step: CFL number 0.9 on the largest wave speed across each interface
   (the largest |dṁ*/dm_T*| of the interpolant over the segments the interface
-  spans, and |s| at phase boundaries up to the steepest slope of the whole
-  law: a jump between two pieces at nearly one hold-up has an unbounded s,
-  which would stall the run, while the cap still limits the change of a
-  cell's hold-up per step to 0.9 Δṁ*/max|dṁ*/dm_T*|), the entry counted as an interface
+  spans, and |s| at phase boundaries, with |Δm_T*| counted as at least
+  PHASE_DM of the hold-up: a jump between two pieces at nearly one hold-up has
+  an unbounded s, which stalled the run, while this floor still keeps the
+  change of a cell's hold-up per step below 0.9 PHASE_DM m_T* there), the
+  entry counted as an interface
   between the entry state and the first cell; the Godunov scheme is monotone
   for CFL ≤ 1.  Steps stop exactly at feed changes and output times.
 - Mass: every update is in flux form, so Σ m_i Δx changes by exactly
@@ -92,6 +93,8 @@ EXTRAPOLATED = "extrapolated"
 CFL = 0.9
 #: Nodes of the power-law extension below the traced range: m_0 2^-k, k = 1..K, then 0.
 EXTENSION_NODES = 24
+#: Smallest hold-up difference, relative, counted in the speed of a jump between pieces.
+PHASE_DM = 1e-3
 #: Outflow samples per output interval of xt.csv.
 OUTFLOW_PER_SNAPSHOT = 10
 
@@ -363,11 +366,11 @@ def _hermite(M, Q, D, g, m):
 
 
 @_jit
-def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr, speed_cap):
+def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr):
     """(flux, largest wave speed) across one interface; see the module docstring.
 
     A jump between pieces at nearly one hold-up has an unbounded speed Δṁ*/Δm_T*;
-    it counts for the time step only up to ``speed_cap``.
+    for the time step |Δm_T*| counts as at least PHASE_DM of the hold-up.
     """
     if seg_piece[gl] == seg_piece[gr]:
         a, b = (gl, gr) if gl <= gr else (gr, gl)
@@ -389,8 +392,9 @@ def _interface(M, Q, seg_piece, seg_speed, gl, ml, fl, gr, mr, fr, speed_cap):
     speed = max(seg_speed[gl], seg_speed[gr])
     if mr != ml:
         s = (fr - fl) / (mr - ml)
-        if min(abs(s), speed_cap) > speed:
-            speed = min(abs(s), speed_cap)
+        v = abs(fr - fl) / max(abs(mr - ml), PHASE_DM * 0.5 * (abs(ml) + abs(mr)) + 1e-300)
+        if v > speed:
+            speed = v
         return (fl if s >= 0.0 else fr), speed
     return fl, speed
 
@@ -422,10 +426,6 @@ def _relocate(M, Q, D, seg_piece, seg_stable, first, last, g, m):
 @_jit
 def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_stable, seg_speed, first, last, cfl,
              max_steps, fluxes):
-    speed_cap = 0.0
-    for g in range(len(seg_speed)):
-        if seg_speed[g] > speed_cap:
-            speed_cap = seg_speed[g]
     """Step the cells from t to t_end.
 
     Returns (status, t reached, ∫F_in dt, ∫F_out dt, steps, bad cell); status 0
@@ -441,7 +441,7 @@ def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_sta
             return 1, t, int_in, int_out, steps, -1
         fr = _hermite(M, Q, D, seg[0], m[0])
         # the entering material's waves: as if a cell in the entry state stood upstream
-        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, feed, seg[0], m[0], fr, speed_cap)
+        f, vmax = _interface(M, Q, seg_piece, seg_speed, g_in, m_in, feed, seg[0], m[0], fr)
         fluxes[0] = feed
         for i in range(n - 1):
             fl = fr
@@ -452,7 +452,7 @@ def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_sta
                 f = min(fl, fr) if m[i] <= m[i + 1] else max(fl, fr)
                 v = seg_speed[gl]
             else:
-                f, v = _interface(M, Q, seg_piece, seg_speed, gl, m[i], fl, gr, m[i + 1], fr, speed_cap)
+                f, v = _interface(M, Q, seg_piece, seg_speed, gl, m[i], fl, gr, m[i + 1], fr)
             fluxes[i + 1] = f
             if v > vmax:
                 vmax = v
