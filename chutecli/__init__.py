@@ -9,6 +9,7 @@ docs/model.md.  The Python API (one function per ``chute`` command):
 - :func:`chutecli.sweep` — the curves of each inclination, folds and jumps (``chute sweep``)
 - :func:`chutecli.profiles` — solutions at several depths (``chute profiles``)
 - :func:`chutecli.compare`, :func:`chutecli.fit` — against measurements (``chute compare``, ``chute fit``)
+- :func:`chutecli.transient` — a chute of finite length in time (``chute transient``)
 - :func:`chutecli.load_case`, :func:`chutecli.default_case`, :func:`chutecli.presets` — cases
 - :class:`chutecli.ChuteError` and its subclasses — every error raised on purpose
 """
@@ -20,11 +21,11 @@ from .case import default_case, load_case, presets  # noqa: E402
 from .errors import (ArgumentError, ArgumentTypeError, CaseError, ChuteError, DataError, OutputError,  # noqa: E402
                      SolverError)
 from .solution import Solution  # noqa: E402
-from .workflows import (CompareResult, FitResult, ProfilesResult, StatesResult, SweepResult, compare, fit,  # noqa: E402
-                        profiles, states, sweep)
+from .workflows import (CompareResult, FitResult, ProfilesResult, StatesResult, SweepResult,  # noqa: E402
+                        TransientResult, compare, fit, profiles, states, sweep, transient)
 
-__all__ = ["solve", "find_solutions", "states", "sweep", "profiles", "compare", "fit",
-           "Solution", "StatesResult", "SweepResult", "ProfilesResult", "CompareResult", "FitResult",
+__all__ = ["solve", "find_solutions", "states", "sweep", "profiles", "compare", "fit", "transient",
+           "Solution", "StatesResult", "SweepResult", "ProfilesResult", "CompareResult", "FitResult", "TransientResult",
            "load_case", "default_case", "presets",
            "ChuteError", "CaseError", "DataError", "SolverError", "ArgumentError", "ArgumentTypeError", "OutputError",
            "__version__"]

@@ -36,8 +36,8 @@ from .api import checked_arguments, solve
 from .case import H_OVER_D_RANGE, Case, parse_theta_values
 from .errors import ArgumentError, ArgumentTypeError, SolverError
 
-__all__ = ["sweep", "profiles", "states", "compare", "fit", "SweepResult", "ProfilesResult", "StatesResult",
-           "CompareResult", "FitResult", "Step"]
+__all__ = ["sweep", "profiles", "states", "compare", "fit", "transient", "SweepResult", "ProfilesResult",
+           "StatesResult", "CompareResult", "FitResult", "TransientResult", "Step"]
 
 
 # ---------------------------------------------------------------------------
@@ -795,3 +795,117 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     return FitResult(case=case, fitted_case=fitted_case, data=ds, estimate=estimate, points_start=rows_start,
                      points_best=rows_best, curves_start=before, curves_best=after, hd_range=hd,
                      grid_points=int(grid_points), settings=settings)
+
+
+# ---------------------------------------------------------------------------
+# chute transient
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TransientResult:
+    """A chute of finite length in time: hold-up and flow rate along it, the outflow, the fronts.
+
+    Attributes
+    ----------
+    case : Case
+    run : chutecli.analysis.transient.Result
+        Snapshots, outflow, fronts, the mass balance (see that module).
+    trace : dict
+        The steady curves the flux law came from: H/d range, grid points, branches, jumps.
+    """
+
+    case: Case
+    run: Any
+    trace: dict
+
+    @property
+    def xt(self):
+        """xt.csv: ``t, x, m_T_star, mdot_star, branch, regime`` per cell and snapshot."""
+        from .output.transient_files import xt_frame
+
+        return xt_frame(self.run)
+
+    @property
+    def outflow(self):
+        """outflow.csv: ``t, mdot_in, mdot_out, holdup_total``."""
+        from .output.transient_files import outflow_frame
+
+        return outflow_frame(self.run)
+
+    @property
+    def fronts(self):
+        """fronts.csv: each discontinuity in each snapshot, with its speed and the states either side."""
+        from .output.transient_files import fronts_frame
+
+        return fronts_frame(self.run)
+
+    def to_files(self, folder, plot: bool = True) -> list[str]:
+        """Write exactly the files of ``chute transient``; returns their names."""
+        from .output.transient_files import write_transient
+
+        return write_transient(Path(folder), self.case, self.run, self.trace, plot=plot)
+
+    def plot(self):
+        """The space–time picture of the hold-up (branches marked) and the outflow: two figures."""
+        from .output.transient_files import outflow_figure, xt_figure
+
+        return xt_figure(self.run, self.case.name), outflow_figure(self.run, self.case.name)
+
+
+def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, initial=None, duration=None,
+              cells=None, every=None, hd_range=None, grid_points=None, progress=False) -> TransientResult:
+    """Simulate a chute of finite length in time (``chute transient``): feed steps, entry, moving fronts.
+
+    Mass balance ∂m_T*/∂t* + ∂ṁ*/∂x* = 0 with the flux ṁ*(m_T*) of the steady curves traced at θ
+    (a kinematic wave; :mod:`chutecli.analysis.transient` states the assumptions and the scheme).
+
+    Parameters
+    ----------
+    case : Case
+    theta_deg : float, optional
+        Inclination [degrees]. Default: ``flow.theta_deg``.
+    length : float, optional
+        Chute length [particle diameters]. Default: ``[transient]`` of the case, else 2000.
+    feed : str, optional
+        Feed steps ``"TIME:FEED, ..."``: ṁ* from each time [(d/g)^½] on.
+    entry : {"dense", "loose"}, optional
+    initial : {"empty", "steady"}, optional
+    duration : float, optional
+        Simulated time [(d/g)^½].
+    cells : int, optional
+    every : float, optional
+        Time between snapshots [(d/g)^½].
+    hd_range : (float, float), optional
+        H/d range of the traced curves. Default: the case's ``[sweep]`` range.
+    grid_points : int, optional
+
+    Raises
+    ------
+    SolverError
+        No curve could be traced, or the run left the traced range.
+    """
+    from .analysis.curves import curves_for
+    from .analysis.transient import TransientError, law_from_curves, settings_from_case, simulate
+
+    case = checked_arguments("transient", case, theta_deg=theta_deg, grid_points=grid_points)
+    hd = _hd_range("transient", hd_range, case)
+    n = _grid("transient", case, grid_points)
+    try:
+        settings = settings_from_case(case, length, duration, feed, entry, initial, cells, every)
+    except ValueError as exc:
+        raise ArgumentError(f"transient: {exc}") from None
+    note = _reporter(progress)
+    th = case.flow.theta_deg
+    note(f"transient {case.name}: tracing the steady curves at θ = {th:g}°")
+    traced = curves_for(case, [th], hd, n)[float(th)]
+    if traced is None:
+        raise SolverError(f"no steady curve could be traced at θ = {th:g}° (H/d {hd[0]:g}–{hd[1]:g}, N = {n}); "
+                          f"nothing written")
+    try:
+        law = law_from_curves(traced.points, th)
+        run = simulate(law, settings, progress=(lambda t: note(Step(f"transient: t = {t:.0f}", t,
+                                                                    settings.duration))) if progress else None)
+    except TransientError as exc:
+        raise SolverError(f"{exc}; nothing written") from None
+    info = {"H_over_d_range": list(hd), "grid_points": n, "branches": traced.branches, "jumps": traced.jumps}
+    return TransientResult(case=case, run=run, trace=info)
