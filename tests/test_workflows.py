@@ -165,3 +165,21 @@ def test_presets_list_their_source():
     assert set(p) == {"material", "base"}
     assert p["base"]["smooth-aluminium"]["specularity"] == 0.25 and "table 2" in p["base"]["160-grit"]["source"]
     assert p["material"]["jnj1990-glass-beads"]["diameter_cm"] == 0.10
+
+
+def test_transient_result_writes_the_files_of_chute_transient(tmp_path):
+    args = ["--theta", "16", "-n", "41", "--hd", "1:20", "--feed", "0:17, 10:19.5", "--entry", "loose",
+            "--initial", "steady", "--length", "100", "--cells", "50", "--duration", "600"]
+    result = invoke(["transient", SMOOTH, *args, "--no-plot", "--out", tmp_path / "cli"])
+    assert result.exit_code == 0, result.stderr
+    res = chutecli.transient(chutecli.load_case(SMOOTH), theta_deg=16.0, feed="0:17, 10:19.5", entry="loose",
+                             initial="steady", length=100.0, cells=50, duration=600.0, hd_range=(1.0, 20.0),
+                             grid_points=41)
+    res.to_files(tmp_path / "api", plot=False)
+    cli_files = {p.name: p for p in (tmp_path / "cli").glob("*.csv")}
+    assert sorted(cli_files) == ["fronts.csv", "outflow.csv", "xt.csv"]
+    for name, path in cli_files.items():
+        assert path.read_bytes() == (tmp_path / "api" / name).read_bytes(), name
+    assert list(res.outflow.columns) == ["t", "mdot_in", "mdot_out", "holdup_total"]
+    with pytest.raises(ArgumentError, match="transient"):
+        chutecli.transient(chutecli.default_case(), feed="5:17")
