@@ -10,6 +10,7 @@ docs/model.md.  The Python API (one function per ``chute`` command):
 - :func:`chutecli.profiles` — solutions at several depths (``chute profiles``)
 - :func:`chutecli.compare`, :func:`chutecli.fit` — against measurements (``chute compare``, ``chute fit``)
 - :func:`chutecli.transient` — a chute of finite length in time (``chute transient``)
+- :func:`chutecli.study` — many parameter sets and inclinations into a Parquet dataset (``chute study``)
 - :func:`chutecli.load_case`, :func:`chutecli.default_case`, :func:`chutecli.presets` — cases
 - :class:`chutecli.ChuteError` and its subclasses — every error raised on purpose
 """
@@ -22,10 +23,10 @@ from .errors import (ArgumentError, ArgumentTypeError, CaseError, ChuteError, Da
                      SolverError)
 from .solution import Solution  # noqa: E402
 from .workflows import (CompareResult, FitResult, ProfilesResult, StatesResult, SweepResult,  # noqa: E402
-                        TransientResult, compare, fit, profiles, states, sweep, transient)
+                        StudyResult, TransientResult, compare, fit, profiles, states, study, sweep, transient)
 
-__all__ = ["solve", "find_solutions", "states", "sweep", "profiles", "compare", "fit", "transient",
-           "Solution", "StatesResult", "SweepResult", "ProfilesResult", "CompareResult", "FitResult", "TransientResult",
+__all__ = ["solve", "find_solutions", "states", "sweep", "profiles", "compare", "fit", "transient", "study",
+           "Solution", "StatesResult", "SweepResult", "ProfilesResult", "CompareResult", "FitResult", "TransientResult", "StudyResult",
            "load_case", "default_case", "presets",
            "ChuteError", "CaseError", "DataError", "SolverError", "ArgumentError", "ArgumentTypeError", "OutputError",
            "__version__"]

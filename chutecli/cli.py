@@ -1001,7 +1001,7 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
 @app.command()
 def study(
     study_path: Annotated[Path, typer.Argument(help="Study file (TOML): a case, inclinations, and [vary] values or "
-                                                    "[[sets]] of parameters (see chutecli/study.py).",
+                                                    "[[sets]] of parameters (see chutecli/studies.py).",
                                                show_default=False)],
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Tasks run in parallel local processes.")] = 1,
     scheduler: SchedulerOpt = None,
@@ -1015,7 +1015,7 @@ def study(
     (rows/theta_deg=<θ>/set-<k>.parquet; pandas.read_parquet(out/'rows') reads
     them), with study.json beside them; --resume continues an interrupted study.
     """
-    from .study import load_study, run_study
+    from .studies import load_study, run_study
 
     try:
         spec = load_study(study_path)

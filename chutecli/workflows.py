@@ -37,7 +37,7 @@ from .case import H_OVER_D_RANGE, Case, parse_theta_values
 from .errors import ArgumentError, ArgumentTypeError, SolverError
 
 __all__ = ["sweep", "profiles", "states", "compare", "fit", "transient", "SweepResult", "ProfilesResult",
-           "StatesResult", "CompareResult", "FitResult", "TransientResult", "Step"]
+           "StatesResult", "CompareResult", "FitResult", "TransientResult", "study", "StudyResult", "Step"]
 
 
 # ---------------------------------------------------------------------------
@@ -909,3 +909,59 @@ def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, in
         raise SolverError(f"{exc}; nothing written") from None
     info = {"H_over_d_range": list(hd), "grid_points": n, "branches": traced.branches, "jumps": traced.jumps}
     return TransientResult(case=case, run=run, trace=info)
+
+
+# ---------------------------------------------------------------------------
+# chute study
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StudyResult:
+    """A parameter study written as a Parquet dataset (``chute study``).
+
+    Attributes
+    ----------
+    folder : Path
+        Where ``study.json`` and ``rows/`` are.
+    computed, kept, total : int
+        Rows computed by this call, reused from an earlier one (``resume``), in the study.
+    """
+
+    folder: Path
+    computed: int
+    kept: int
+    total: int
+
+    @property
+    def rows(self):
+        """Every row (one per parameter set and inclination) as a pandas DataFrame (read from rows/)."""
+        import pandas as pd
+
+        return pd.read_parquet(self.folder / "rows")
+
+
+def study(study_file, out, jobs: int = 1, scheduler=None, resume: bool = False, progress=False) -> StudyResult:
+    """Trace every inclination of every parameter set of a study file into a Parquet dataset (``chute study``).
+
+    Parameters
+    ----------
+    study_file : path
+        The study (TOML; the format is in :mod:`chutecli.studies`).
+    out : path
+        The folder for ``study.json`` and ``rows/``.
+    jobs : int
+        Local processes.
+    scheduler : str, optional
+        A dask.distributed scheduler (see :func:`sweep`).
+    resume : bool
+        Keep the rows already written in ``out`` for the same study.
+    """
+    from .studies import load_study, run_study
+
+    if not isinstance(study_file, (str, Path)):
+        raise ArgumentTypeError(f"study: study_file: expected a path, got {type(study_file).__name__}")
+    jobs = _positive_int("study", "jobs", jobs)
+    spec = load_study(study_file)
+    counts = run_study(spec, Path(out), jobs=jobs, scheduler=_scheduler("study", scheduler, spec.case),
+                       resume=resume, progress=_reporter(progress))
+    return StudyResult(folder=Path(out), **counts)

@@ -27,7 +27,7 @@ LAYERS = [
     ("tracing",),
     ("analysis",),
     ("output",),
-    ("workflows", "study"),
+    ("workflows", "studies"),
     ("cli",),
     ("worker_preload", "__init__"),
 ]

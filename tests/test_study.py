@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 import chutecli
-from chutecli.study import load_study, run_study
+from chutecli.studies import load_study, run_study
 from cli_support import SMOOTH, err_lines, invoke
 
 STUDY = f'''case = "{SMOOTH.as_posix()}"
@@ -64,3 +64,11 @@ def test_a_bad_study_file_is_one_line(tmp_path, text, key):
     lines = err_lines(result)
     assert result.exit_code == 2 and len(lines) == 1 and key in lines[0], lines
     assert not (tmp_path / "o").exists()
+
+
+def test_the_api_function_returns_the_rows(study_file, tmp_path):
+    res = chutecli.study(study_file, tmp_path / "o")
+    assert (res.computed, res.kept, res.total) == (2, 0, 2)
+    assert sorted(res.rows["base.specularity"]) == [0.25, 0.3]
+    again = chutecli.study(study_file, tmp_path / "o", resume=True)
+    assert (again.computed, again.kept) == (0, 2)
