@@ -128,7 +128,7 @@ def test_bracket_columns_are_the_batch_paths(smooth_case, kernels, paths_bytes_m
     old = compiled.set_enabled(kernels)
     try:
         m_all, p_all = shooting.scan(batch, np.tile(LNT, depths.size), return_paths=True)
-        scans = shooting.refined_scan_depths(prm, depths, LNT, levels=0)
+        scans = shooting.refined_scan_depths(prm, depths, LNT, levels=0, crowded=False)
     finally:
         compiled.set_enabled(old)
     n_brackets = 0

@@ -216,14 +216,17 @@ def bracket_profiles(prm: FlowParameters, lnT_top, mismatch, paths, Y, smoothing
     return [(s, *profile(Y)) for s, profile in bracket_paths(prm, lnT_top, mismatch, paths, smoothing, n_steps)]
 
 
-def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9):
+def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9, crowded=True):
     """:func:`scan`, then rescan finely wherever a root may hide in a gap.
 
     Some surface temperatures have no trajectory down to the base (T* falls
     to zero on the way: the layer would freeze), so the mismatch is NaN
     there.  When finite values of opposite sign flank such a gap, a root can
     sit inside it next to the NaN points; the gap is rescanned with
-    ``points`` values, up to ``levels`` times.
+    ``points`` values, up to ``levels`` times.  With ``crowded``, the scan
+    is then refined where roots crowd closer than its spacing: around bends
+    of ln|mismatch| (:func:`_refine_bends`) and geometrically towards each
+    edge of a NaN region (:func:`_refine_edges`).
 
     Returns (lnT_top, mismatch, paths), sorted by ln T*(1), where ``paths``
     holds only the paths :func:`bracket_paths` uses: {index: (steps + 1, 4)
@@ -233,6 +236,9 @@ def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, level
     every = _keep_every_path(prm, grid.size, n_steps)
     mismatch, kept = _scan_keeping(prm, grid, n_steps, smoothing, every)
     grid, mismatch, kept = _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points, every)
+    if crowded:
+        grid, mismatch, kept = _refine_bends(prm, grid, mismatch, kept, n_steps, smoothing, every)
+        grid, mismatch, kept = _refine_edges(prm, grid, mismatch, kept, n_steps, smoothing, every)
     return grid, mismatch, _bracket_columns(prm, grid, mismatch, kept, n_steps, smoothing)
 
 
@@ -294,7 +300,135 @@ def _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points, 
     return grid, mismatch, kept
 
 
-def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9):
+# Two roots closer than the scan spacing give no sign change, but they
+# leave a mark: between them the mismatch dips through zero, so ln|mismatch|,
+# nearly linear in ln T*(1) elsewhere (the mismatch grows or decays
+# exponentially with the surface temperature), bends sharply next to them.
+# Rough 19°, p_k = 0, H/d = 60: roots at −0.9011 and −0.8974, between scan
+# points −1 and −0.5, where ln|mismatch| changes slope by 3 per spacing.
+
+#: Change of slope of ln|mismatch| across a scan point, times the spacing,
+#: above which the two intervals next to it are rescanned.  A straight
+#: exponential gives 0; a root pair hidden in an interval of the default scan
+#: gives ~3.  1 rescans 8–48 intervals' worth of trajectories in the cases
+#: tried (smooth 15°–16°, rough 18°–20°, H/d 10–60).
+BEND_TOL = 1.0
+#: Rescans of the bends, each splitting the flagged intervals into BEND_SPLIT.
+BEND_LEVELS = 6
+BEND_SPLIT = 5
+#: Intervals narrower than this in ln T*(1) are not split again.
+BEND_MIN_SPACING = 1e-9
+
+
+def _bends(grid, mismatch):
+    """Indices i of the intervals (i, i+1) next to a bend of ln|mismatch| (see BEND_TOL).
+
+    Points next to a sign change are skipped: ln|mismatch| bends there
+    anyway, and that root is bracketed already.
+    """
+    m = mismatch
+    s = np.where(np.isfinite(m), np.sign(m), 0.0)
+    with np.errstate(all="ignore"):
+        L = np.log(np.abs(m))
+    h = np.diff(grid)
+    slope = np.diff(L) / h
+    out = set()
+    for i in range(1, grid.size - 1):
+        lo, hi = max(i - 2, 0), min(i + 2, grid.size - 1)
+        if s[i] == 0.0 or np.any(s[lo:hi + 1] != s[i]):
+            continue
+        if abs(slope[i] - slope[i - 1]) * max(h[i - 1], h[i]) > BEND_TOL:
+            out.update(k for k in (i - 1, i) if h[k] > BEND_MIN_SPACING)
+    return sorted(out)
+
+
+def _refine_bends(prm, grid, mismatch, kept, n_steps, smoothing, every):
+    """Rescan finely around bends of ln|mismatch|, where roots may hide in pairs."""
+    for _ in range(BEND_LEVELS):
+        idx = _bends(grid, mismatch)
+        if not idx:
+            break
+        extra = np.concatenate([np.linspace(grid[i], grid[i + 1], BEND_SPLIT + 1)[1:-1] for i in idx])
+        m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing, every)
+        grid = np.concatenate([grid, extra])
+        mismatch = np.concatenate([mismatch, m2])
+        kept = np.concatenate([kept, k2], axis=-1)
+        order = np.argsort(grid, kind="stable")
+        grid, mismatch, kept = grid[order], mismatch[order], kept[..., order]
+    return grid, mismatch, kept
+
+
+# Roots crowd at the edge of a region with no trajectory.  Under a thick
+# locked block the surface layer hardly feels the base: the surface
+# temperatures of states with blocks of different thickness differ by
+# amounts that shrink exponentially with the thickness (rough 19°, H/d = 60:
+# 3.8e-3, 3.8e-5, 2.8e-8, 8.9e-11 from the edge), and just beyond them the
+# trajectory runs away (NaN).  A grid uniform in ln T*(1) cannot separate
+# them; a grid geometric in the distance to the edge, the scan variable in
+# which these states are evenly spread (the distance is ~ e^(-κ × block
+# thickness)), can.
+
+#: Closest relative distance to an edge the edge scan resolves (well above
+#: the 1e-16 at which ln T*(1) itself stops being resolved).
+EDGE_TOL = 1e-12
+#: Points per decade of distance from an edge: the observed roots are one to
+#: three decades apart, and eight per decade separate roots whose distances
+#: differ by a factor 1.33 or more.
+EDGE_POINTS_PER_DECADE = 8
+#: Points per round of the search for an edge (each round shrinks it 16-fold).
+EDGE_SECTIONS = 15
+
+
+def _locate_edges(prm, a, b, finite_at_a, n_steps, smoothing):
+    """Edges between finite and NaN mismatch: every bracket [a, b] shrunk to EDGE_TOL, all at once.
+
+    Returns the last surface temperature on the finite side of each edge.
+    """
+    a, b = a.astype(float).copy(), b.astype(float).copy()
+    t = np.linspace(0.0, 1.0, EDGE_SECTIONS + 2)[1:-1]
+    for _ in range(64):
+        active = np.nonzero(b - a > EDGE_TOL * np.maximum(1.0, np.abs(a)))[0]
+        if not active.size:
+            break
+        pts = a[active, None] + (b - a)[active, None] * t
+        fin = np.isfinite(scan(prm, pts.ravel(), n_steps, smoothing)).reshape(pts.shape)
+        for row, k in enumerate(active):
+            x = np.concatenate([[a[k]], pts[row], [b[k]]])
+            f = np.concatenate([[finite_at_a[k]], fin[row], [not finite_at_a[k]]])
+            j = int(np.nonzero(f[:-1] != f[1:])[0][0])
+            a[k], b[k] = x[j], x[j + 1]
+    return np.where(finite_at_a, a, b)
+
+
+def _refine_edges(prm, grid, mismatch, kept, n_steps, smoothing, every):
+    """Add points geometrically closer to each edge between finite and NaN mismatch.
+
+    From half the local spacing down to EDGE_TOL (relative), on the finite
+    side, EDGE_POINTS_PER_DECADE per decade.
+    """
+    fin = np.isfinite(mismatch)
+    idx = np.nonzero(fin[:-1] != fin[1:])[0]
+    if not idx.size:
+        return grid, mismatch, kept
+    edges = _locate_edges(prm, grid[idx], grid[idx + 1], fin[idx], n_steps, smoothing)
+    new = []
+    for k, e in zip(idx, edges):
+        width = 0.5 * (grid[k + 1] - grid[k])
+        floor = EDGE_TOL * max(1.0, abs(e))
+        decades = np.log10(width / floor)
+        d = width * 10.0 ** (-np.arange(0.0, decades + 1e-9, 1.0 / EDGE_POINTS_PER_DECADE))
+        new.append(e - d if fin[k] else e + d)
+    extra = np.concatenate(new)
+    m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing, every)
+    grid = np.concatenate([grid, extra])
+    mismatch = np.concatenate([mismatch, m2])
+    kept = np.concatenate([kept, k2], axis=-1)
+    order = np.argsort(grid, kind="stable")
+    return grid[order], mismatch[order], kept[..., order]
+
+
+def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9,
+                        crowded=True):
     """:func:`refined_scan` at several depths, the main scan done as one batch.
 
     Returns a list, one (lnT_top, mismatch, paths) per depth.
@@ -311,6 +445,9 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
         prm_A = prm.with_depth(A)
         g, mm, kk = _refine_gaps(prm_A, grid.copy(), mismatch[sl].copy(), kept[..., sl].copy(), n_steps,
                                  smoothing, levels, points, every)
+        if crowded:
+            g, mm, kk = _refine_bends(prm_A, g, mm, kk, n_steps, smoothing, every)
+            g, mm, kk = _refine_edges(prm_A, g, mm, kk, n_steps, smoothing, every)
         out.append((g, mm, _bracket_columns(prm_A, g, mm, kk, n_steps, smoothing)))
     return out
 
