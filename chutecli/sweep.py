@@ -4,15 +4,23 @@ The paper stepped H/d and re-converged, so it could not follow a curve round a
 fold and could miss separate branches.  Here, for each inclination:
 
 1. *Seeds*: every solution the surface-temperature scan finds at several
-   depths across the H/d range (``seed_depths``).  A curve that does not
-   reach the ends of the range (an isola, or a piece bounded by folds) is
-   found as long as it crosses one of these depths.
-2. *Tracing*: each seed not already on a traced curve is followed in both
-   directions by pseudo-arclength continuation in ln(H/d)
-   (:mod:`chutecli.numerics.continuation`), through folds, until the curve
-   leaves the H/d range, ν reaches ν0, the curve closes on itself, or the
-   step collapses.  Why each end stopped is recorded.
-3. *Check*: every seed lies on a traced curve (by construction), and the
+   depths across the H/d range (``seed_depths``, and both ends of the range
+   exactly).  A curve that does not reach the ends of the range (an isola,
+   or a piece bounded by folds) is found as long as the scan sees it at one
+   of these depths.
+2. *Tracing*: each seed not already on a traced curve — the same *state*,
+   compared field by field with the located crossings of the traced curves
+   at its depth (:func:`state_distance`), never by its surface temperature
+   alone — is followed in both directions by pseudo-arclength continuation
+   in ln(H/d) (:mod:`chutecli.numerics.continuation`), through folds, until
+   the curve leaves the H/d range, ν reaches ν0, the curve closes on itself,
+   or the step collapses.  Why each end stopped is recorded.
+3. *More seeds*: between neighbouring seed depths where the number of states
+   the scan found differs from the number of crossings of the traced curves
+   (the scan misses states there, or states of an untraced curve were
+   found), the interval is halved in ln(H/d) and scanned again, up to
+   :data:`SEED_REFINE_LEVELS` times.
+4. *Check*: every seed lies on a traced curve (by construction), and the
    parts of the H/d range that no curve covers are reported.
 
 Branch, stability and jump analysis of the traced curves is in
@@ -21,7 +29,7 @@ Branch, stability and jump analysis of the traced curves is in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,40 +73,119 @@ class InclinationTrace:
     grid: object = None
 
 
-def _on_curve(curve: Curve, p, lnT_top, p_tol=1e-8):
-    """Does the solution (p = ln H/d, ln T*(1)) lie on this traced curve?
+#: Two states at one depth are the same when every field of their state
+#: vectors (on the trace grid) agrees to this, relative to 1 + the field's
+#: largest magnitude (:func:`state_distance`).  Converged states agree to
+#: ~1e-9; distinct states differ at 1e-3 or more somewhere even when their
+#: surface temperatures agree to 1e-10 (rough 19°, H/d = 60), except near a
+#: fold, where two arms meet: their distance shrinks like the square root of
+#: the distance to the fold in ln(H/d), so within ~1e-12 of it they are one.
+SAME_STATE = 1e-6
 
-    Between two traced points that straddle p, ln T*(1) is interpolated
-    linearly; the tolerance allows for the interpolation error of one step.
-    A point within ``p_tol`` of p (e.g. a curve end located on the range
-    boundary) is compared directly.
+#: A located crossing is within this of its depth in ln(H/d), or within
+#: LOCATE_TOL in arclength of the crossing; either is far below what
+#: SAME_STATE can tell.
+LOCATE_PTOL = 1e-13
+LOCATE_TOL = 1e-9
+
+#: A traced point closer than this in p = ln(H/d) to a depth is a crossing of it
+#: (curve ends are located on the range boundary to ~1e-12).
+P_TOL = 1e-9
+
+
+def state_distance(x, y):
+    """Distance of two state vectors on one grid: the largest difference of a
+    field (u*, ln T*, G, Σ, logit ν) relative to 1 + its largest magnitude.
+
+    Field by field because G and Σ grow like H/d while u* stays O(1): one
+    scale for all would hide differences in u*.
+    """
+    return float(max(np.max(np.abs(a - b)) / (1.0 + max(np.max(np.abs(a)), np.max(np.abs(b))))
+                     for a, b in zip(ds.split(np.asarray(x)), ds.split(np.asarray(y)))))
+
+
+def curve_crossings(cont: Continuation, curve: "Curve", p, p_tol=P_TOL, near=None):
+    """Every point of a traced curve at p = ln(H/d), located with the corrector.
+
+    Traced points within ``p_tol`` of p (a curve end on the range boundary, a
+    seed) count as they are; between two traced points that straddle p the
+    crossing is located to solver tolerance (:meth:`Continuation.locate_level`).
+    ``near`` = functionals {name: value} of a state: only crossings that can
+    be that state are located (see :func:`_may_hold`).
     """
     pts = curve.points
-    for a in pts:
-        if abs(a.p - p) < p_tol and abs(a.values["ln_T_top"] - lnT_top) < 0.05:
-            return True
+    out = [a for a in pts if abs(a.p - p) < p_tol]
     for a, b in zip(pts[:-1], pts[1:]):
-        if (a.p - p) * (b.p - p) < 0.0:
-            w = (p - a.p) / (b.p - a.p)
-            la, lb = a.values["ln_T_top"], b.values["ln_T_top"]
-            if abs(la + w * (lb - la) - lnT_top) < 0.05 + 0.25 * abs(lb - la):
-                return True
-    return False
+        if abs(a.p - p) >= p_tol and abs(b.p - p) >= p_tol and (a.p - p) * (b.p - p) < 0.0:
+            if near is not None and not _may_hold(a, b, near):
+                continue
+            left, right = (a, b) if a.s < b.s else (b, a)
+            out.append(cont.locate_level(left, right, "parameter", float(p), tol=LOCATE_TOL, ftol=LOCATE_PTOL))
+    kept = []
+    for pt in out:
+        if not any(state_distance(pt.x, k.x) < SAME_STATE for k in kept):
+            kept.append(pt)
+    return kept
 
 
-def _closes_on(start: Point):
-    """Stop test: the curve has come back to its starting point (an isola)."""
+def _may_hold(a: Point, b: Point, values):
+    """Can the step from a to b pass through a state with these hold-up and flow rate?
+
+    Only a sieve before the exact test by state.  Every extremum of m_T* and
+    ṁ* along a curve is located and kept as a traced point, so between two
+    neighbouring points both are monotonic and the crossing's values lie
+    between the end values (the slack is a margin, not a need).
+    """
+    for name in ("holdup", "flow_rate"):
+        va, vb, v = a.values[name], b.values[name], values[name]
+        slack = abs(vb - va) + 1e-6 * (1.0 + abs(v))
+        if not min(va, vb) - slack <= v <= max(va, vb) + slack:
+            return False
+    return True
+
+
+class _Crossings:
+    """Is a seed on a traced curve?  Decided by the whole state at the seed's depth."""
+
+    def __init__(self, cont, family):
+        self.cont, self.family = cont, family
+
+    def traced(self, curves, A, x):
+        """Is the state x at depth A (on the trace grid) already on a traced curve?"""
+        p = float(np.log(A))
+        near = self.family.functionals(x, p)
+        return any(state_distance(x, pt.x) < SAME_STATE
+                   for c in curves for pt in curve_crossings(self.cont, c, p, near=near))
+
+
+def _closes_on(start: Point, cont: Continuation):
+    """Stop test: the curve has come back to its starting state (an isola).
+
+    When a step crosses the starting depth again the crossing is located and
+    compared with the start as a whole state: two arms of one curve can have
+    the same surface temperature there to 1e-6 (rough 19°, H/d = 60).
+    """
+    last = [start]
 
     def check(pt: Point):
-        if pt.s > 0.5 and abs(pt.p - start.p) < 1e-3 and abs(pt.values["ln_T_top"] - start.values["ln_T_top"]) < 1e-3:
+        prev, last[0] = last[0], pt
+        if pt.s < 0.5 or (prev.p - start.p) * (pt.p - start.p) > 0.0:
+            return None
+        if abs(pt.p - start.p) < P_TOL:
+            here = pt
+        elif abs(prev.p - start.p) < P_TOL:
+            here = prev
+        else:
+            here = cont.locate_level(prev, pt, "parameter", start.p, tol=1e-11)
+        if state_distance(here.x, start.x) < SAME_STATE:
             return "closed on itself (an isola)"
         return None
 
     return check
 
 
-def _stop_tests(family: ChuteFamily, start: Point):
-    closes = _closes_on(start)
+def _stop_tests(family: ChuteFamily, start: Point, cont: Continuation):
+    closes = _closes_on(start, cont)
     nu_limit = family.prm.nu0 - 1e-3
 
     def stop(pt: Point):
@@ -114,7 +201,7 @@ def trace_curve(cont: Continuation, family: ChuteFamily, x0, A0, p_bounds, progr
     p0 = float(np.log(A0))
     tx, tp = cont.tangent(x0, p0)
     start = cont._point(x0, p0, tx, tp, 0.0)
-    stop = _stop_tests(family, start)
+    stop = _stop_tests(family, start, cont)
     up = cont.trace(x0, p0, direction=+1, p_bounds=p_bounds, stop=stop, events=EVENTS, progress=progress)
     if up.stop_reason.startswith("closed"):
         return Curve(up.points, up.events, ("closed", up.stop_reason), float(A0))
@@ -156,24 +243,61 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
     p_bounds = (np.log(lo), np.log(hi))
     depths = sorted({float(np.clip(a, lo, hi)) for a in seed_depths} | {float(lo), float(hi)})
 
-    curves, n_seeds = [], 0
     if progress:
         progress(f"θ = {theta_deg:g}°: scanning {len(depths)} depths for solutions")
     found = find_solutions_at_depths(case, depths, grid_points=n)
-    for A in depths:
-        seeds = found[A]
-        n_seeds += len(seeds)
-        for seed in seeds:
-            if any(_on_curve(c, np.log(A), seed.ln_T_top) for c in curves):
-                continue
-            x0 = _on_trace_grid(seed, family, case)
-            if x0 is None:
-                continue
-            if progress:
-                progress(f"θ = {theta_deg:g}°: tracing from H/d = {A:g} (curve {len(curves) + 1})")
-            curves.append(trace_curve(cont, family, x0, A, p_bounds))
+    crossings = _Crossings(cont, family)
+    curves, n_seeds, todo = [], 0, depths
+    for level in range(SEED_REFINE_LEVELS + 1):
+        for A in todo:
+            seeds = found[A]
+            n_seeds += len(seeds)
+            for seed in seeds:
+                x0 = _on_trace_grid(seed, family, case)
+                if x0 is None or crossings.traced(curves, A, x0):
+                    continue
+                if progress:
+                    progress(f"θ = {theta_deg:g}°: tracing from H/d = {A:g} (curve {len(curves) + 1})")
+                curves.append(trace_curve(cont, family, x0, A, p_bounds))
+        todo = _depths_to_add(found, curves, lo, hi) if level < SEED_REFINE_LEVELS else []
+        if not todo:
+            break
+        if progress:
+            progress(f"θ = {theta_deg:g}°: scanning {len(todo)} more depths for solutions")
+        found.update(find_solutions_at_depths(case, todo, grid_points=n))
     return InclinationTrace(theta_deg, (lo, hi), curves, n_seeds, coverage_gaps(curves, lo, hi),
                             family.prm, family.grid)
+
+
+#: Seed depths are added between two neighbours where the number of states
+#: the scan finds differs from the number of crossings of the curves traced
+#: so far: there the scan is shown to miss states (or the traced curves to
+#: miss some), so a curve born at a fold between the two, and hidden from
+#: the scan at both, may exist.  The interval is halved in ln(H/d) up to this
+#: many times ...
+SEED_REFINE_LEVELS = 3
+#: ... while the neighbours are more than this ratio apart in H/d.
+SEED_REFINE_RATIO = 1.1
+
+
+def crossing_count(curve: Curve, p, p_tol=P_TOL):
+    """How many times a traced curve crosses p = ln(H/d) (without locating the crossings)."""
+    pts = curve.points
+    at = []  # a seed on the range boundary is there twice, as start and as boundary point
+    for a in pts:
+        if abs(a.p - p) < p_tol and not any(state_distance(a.x, b.x) < SAME_STATE for b in at):
+            at.append(a)
+    return len(at) + sum(abs(a.p - p) >= p_tol and abs(b.p - p) >= p_tol and (a.p - p) * (b.p - p) < 0.0
+                       for a, b in zip(pts[:-1], pts[1:]))
+
+
+def _depths_to_add(found, curves, lo, hi, ratio=SEED_REFINE_RATIO):
+    """Midpoints (in ln H/d) of neighbouring seed depths at which the scan and the traced curves disagree."""
+    depths = sorted(found)
+    unexplained = {A: len(found[A]) != sum(crossing_count(c, np.log(A)) for c in curves) for A in depths}
+    new = [float(np.sqrt(a * b)) for a, b in zip(depths[:-1], depths[1:])
+           if b > a * ratio and (unexplained[a] or unexplained[b])]
+    return [A for A in new if lo < A < hi and A not in found]
 
 
 #: First cell below the matching height on the (fixed) grid of an asymptotic

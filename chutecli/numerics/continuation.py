@@ -311,13 +311,18 @@ class Continuation:
         best.kind = f"event:{name}"
         return best
 
-    def locate_level(self, left: Point, right: Point, name, target, tol=None):
-        """The point between two traced points where functional ``name`` equals ``target``."""
-        best = self._root_along(left, right, lambda pt: pt.values[name] - target, tol or self.opts["event_tol"])
+    def locate_level(self, left: Point, right: Point, name, target, tol=None, ftol=0.0):
+        """The point between two traced points where functional ``name`` equals ``target``.
+
+        Stops when the bracket in arclength is below ``tol`` or the functional
+        is within ``ftol`` of the target.
+        """
+        best = self._root_along(left, right, lambda pt: pt.values[name] - target, tol or self.opts["event_tol"],
+                                ftol)
         best.kind = f"level:{name}"
         return best
 
-    def _root_along(self, left: Point, right: Point, fn, tol):
+    def _root_along(self, left: Point, right: Point, fn, tol, ftol=0.0):
         """Illinois secant in arclength for fn(point) = 0, fn changing sign from left to right.
 
         Each trial is a corrector solve at arclength c from ``left``; the
@@ -341,7 +346,7 @@ class Continuation:
                     break
             fc = fn(pt)
             best = pt
-            if fc == 0.0:
+            if abs(fc) <= ftol:
                 break
             if np.sign(fc) == np.sign(fa):
                 a, fa = c, fc
