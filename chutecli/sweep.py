@@ -499,37 +499,49 @@ def level_crossings(cont: Continuation, branches, name, target, tol=1e-11):
 
     Crossings are bracketed between traced points and located with the
     continuation corrector (:meth:`Continuation.locate_level`) to ``tol`` in
-    arclength.  Yields (branch, point).
+    arclength.  A traced point at the level itself (for the depth: within
+    :data:`P_TOL`, as a curve end on the range boundary is) counts as it is,
+    the last point of a branch too.  Yields (branch, point).
     """
+    at_level = P_TOL if name == "parameter" else 0.0
     for b in branches:
         pts = b.points
+        for a in pts:
+            if abs(a.values[name] - target) <= at_level:
+                yield b, a
         for a, c in zip(pts[:-1], pts[1:]):
             va, vc = a.values[name] - target, c.values[name] - target
-            if va == 0.0 or va * vc < 0.0:
+            if abs(va) > at_level and abs(vc) > at_level and va * vc < 0.0:
                 left, right = (a, c) if a.s < c.s else (c, a)
-                yield b, (a if va == 0.0 else cont.locate_level(left, right, name, float(target), tol=tol))
+                yield b, cont.locate_level(left, right, name, float(target), tol=tol)
 
 
 def _states_where(case, theta_deg, name, target, hd_range, grid_points, extra_seed_depths=(), progress=None):
-    from .analysis.branches import split_branches
-
     lo, hi = hd_range
     n = int(grid_points or case.numerics.grid_points)
     depths = tuple(SEED_DEPTHS) + tuple(extra_seed_depths)
     trace = trace_inclination(case, theta_deg, (lo, hi), n, seed_depths=depths, progress=progress)
+    return states_on_trace(case, trace, name, target), trace
+
+
+def states_on_trace(case, trace: InclinationTrace, name, target):
+    """Every state of the traced curves where functional ``name`` equals ``target``, each once.
+
+    A state at a branch end is on two branches; it is listed with the first.
+    """
+    from .analysis.branches import split_branches
+
     family = ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing)
     cont = Continuation(family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
-    states = []
+    states, seen = [], []
     for b, pt in level_crossings(cont, split_branches(trace.curves), name, target):
+        if any(abs(pt.p - p) < P_TOL and state_distance(pt.x, x) < SAME_STATE for p, x in seen):
+            continue
+        seen.append((pt.p, pt.x))
         sol = point_solution(trace, pt, case.name, model_options(case))
-        if not any(abs(sol.ln_T_top - s.solution.ln_T_top) < 1e-6 and abs(sol.H_over_d - s.solution.H_over_d)
-                   < 1e-6 * sol.H_over_d for s in states):
-            residual = float(np.max(np.abs(family.residual(pt.x, pt.p))))
-            from dataclasses import replace as _replace
-
-            states.append(State(_replace(sol, residual_norm=residual), b.index, b.curve, b.stable))
-    return sorted(states, key=lambda s: (s.solution.H_over_d, -s.solution.nu_mean)), trace
-
+        residual = float(np.max(np.abs(family.residual(pt.x, pt.p))))
+        states.append(State(replace(sol, residual_norm=residual), b.index, b.curve, b.stable))
+    return sorted(states, key=lambda s: (s.solution.H_over_d, -s.solution.nu_mean))
 
 
 def states_at_depth(case, theta_deg, H_over_d, hd_range=None, grid_points=None, progress=None):

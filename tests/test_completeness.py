@@ -162,3 +162,24 @@ def test_two_states_with_one_surface_temperature_are_both_traced():
         if not any(state_distance(pt.x, xs[j]) < SAME_STATE for c in curves_i
                    for pt in curve_crossings(cont, c, np.log(A))):
             assert not seen.traced(curves_i, A, xs[j])
+
+
+@pytest.mark.parametrize("A", [60.0, 50.0])
+def test_states_listed_at_a_depth_are_every_crossing(A):
+    """chute solve --all lists the states of the traced curves at its depth
+    (sweep.states_on_trace): every crossing of every curve, each once, those
+    exactly at the end of the range (H/d = 60, where every curve of rough 19°
+    but the first ends) included."""
+    from chutecli.sweep import states_on_trace
+
+    case, trace, family, cont = traced("rough", 19.0)
+    listed = [s.solution for s in states_on_trace(case, trace, "parameter", float(np.log(A)))]
+    cross = crossings("rough", 19.0, A)
+    assert len(listed) == len(cross)
+    for x in cross:
+        matches = [s for s in listed if state_distance(s.state, x) < SAME_STATE]
+        assert len(matches) == 1
+        f = family.functionals(x, np.log(A))
+        # both located with the corrector, to different tolerances (1e-11 and 1e-9 in arclength)
+        assert matches[0].flow_rate == pytest.approx(f["flow_rate"], rel=1e-8)
+        assert matches[0].H_over_d == pytest.approx(A, rel=1e-9)
