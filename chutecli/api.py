@@ -255,8 +255,12 @@ def find_solutions(case, *, theta_deg=None, H_over_d=None, grid_points=None, sca
 
     Sorted from densest to loosest (by mean volume fraction).  The scan over
     ln T*(1) (numerics/shooting.py) brackets each solution; Newton's method on
-    the grid converges each one.  Two solutions closer together in ln T*(1)
-    than the scan spacing can be missed: the sweep traces them by continuation.
+    the grid converges each one.  The scan is refined where roots crowd
+    (towards the edges of ranges with no trajectory, around bends of the
+    mismatch; :func:`chutecli.numerics.shooting.refined_scan`), but a state
+    whose T*(1) is within ~1e-13 of such an edge, or a pair hidden next to
+    another root, can be missed: the sweep traces them by continuation from
+    depths where they are seen (README, "What every curve means").
     """
     case = case.with_flow(theta_deg=theta_deg, H_over_d=H_over_d)
     prm = case.flow_parameters()
