@@ -60,6 +60,7 @@ def _edges(prm, grid, m):
     return out
 
 
+@lru_cache(maxsize=None)
 def fine_scan_states(base, theta, A):
     """Every state a fine cold start finds at depth A, on the trace grid (independent of the sweep)."""
     case, trace, family, _ = traced(base, theta)

@@ -419,6 +419,8 @@ def _refine_edges(prm, grid, mismatch, kept, n_steps, smoothing, every):
         d = width * 10.0 ** (-np.arange(0.0, decades + 1e-9, 1.0 / EDGE_POINTS_PER_DECADE))
         new.append(e - d if fin[k] else e + d)
     extra = np.concatenate(new)
+    if not extra.size:  # every edge already within EDGE_TOL of a scan point
+        return grid, mismatch, kept
     m2, k2 = _scan_keeping(prm, extra, n_steps, smoothing, every)
     grid = np.concatenate([grid, extra])
     mismatch = np.concatenate([mismatch, m2])
