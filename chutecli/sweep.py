@@ -249,6 +249,7 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
     crossings = _Crossings(cont, family)
     curves, n_seeds, todo = [], 0, depths
     for level in range(SEED_REFINE_LEVELS + 1):
+        n_curves = len(curves)
         for A in todo:
             seeds = found[A]
             n_seeds += len(seeds)
@@ -259,7 +260,11 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
                 if progress:
                     progress(f"θ = {theta_deg:g}°: tracing from H/d = {A:g} (curve {len(curves) + 1})")
                 curves.append(trace_curve(cont, family, x0, A, p_bounds))
-        todo = _depths_to_add(found, curves, lo, hi) if level < SEED_REFINE_LEVELS else []
+        # Halve again only where the last halving paid: a disagreement that
+        # persists without a new curve is a state the scan cannot resolve at
+        # that depth (one beyond round-off next to an edge), not a hidden curve.
+        fruitless = level > 0 and len(curves) == n_curves
+        todo = _depths_to_add(found, curves, lo, hi) if level < SEED_REFINE_LEVELS and not fruitless else []
         if not todo:
             break
         if progress:
@@ -274,7 +279,7 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
 #: so far: there the scan is shown to miss states (or the traced curves to
 #: miss some), so a curve born at a fold between the two, and hidden from
 #: the scan at both, may exist.  The interval is halved in ln(H/d) up to this
-#: many times ...
+#: many times, and again only after a halving that found a new curve ...
 SEED_REFINE_LEVELS = 3
 #: ... while the neighbours are more than this ratio apart in H/d.
 SEED_REFINE_RATIO = 1.1
