@@ -22,7 +22,7 @@ from chutecli.numerics import shooting
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
-from chutecli.sweep import SAME_STATE, TRACE_DEFAULTS, _Crossings, curve_crossings, state_distance, trace_inclination
+from chutecli.tracing import SAME_STATE, TRACE_DEFAULTS, _Crossings, curve_crossings, state_distance, trace_inclination
 from conftest import CASES
 
 N = 81
@@ -171,7 +171,7 @@ def test_states_listed_at_a_depth_are_every_crossing(A):
     (sweep.states_on_trace): every crossing of every curve, each once, those
     exactly at the end of the range (H/d = 60, where every curve of rough 19°
     but the first ends) included."""
-    from chutecli.sweep import states_on_trace
+    from chutecli.tracing import states_on_trace
 
     case, trace, family, cont = traced("rough", 19.0)
     listed = [s.solution for s in states_on_trace(case, trace, "parameter", float(np.log(A)))]
