@@ -1175,6 +1175,8 @@ def load_case(path: str | Path) -> Case:
         raise CaseError(f"{source}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CaseError(f"{source}: not valid TOML for a case: nested too deeply") from None
     return _build_case(raw, _Locator(source), default_name=p.stem)
 
 

@@ -79,6 +79,9 @@ class _OneLineErrors(TyperGroup):
         except ClickException as exc:
             _err_line(one_line(exc.format_message()))
             sys.exit(exc.exit_code)
+        except OutputError as exc:  # e.g. a subfolder that links out of the output folder, found when writing
+            _err_line(str(exc))
+            sys.exit(EXIT_BAD_INPUT)
         except BrokenProcessPool:
             _err_line("a worker process died (killed, or out of memory); finished inclinations are kept: rerun "
                       "with --resume")
@@ -1107,11 +1110,13 @@ def transient(
     for name, value, allowed in (("--entry", entry, ENTRY_CONDITIONS), ("--initial", initial, INITIAL_CONDITIONS)):
         if value is not None and value not in allowed:
             _fail(f"{name}: must be one of {', '.join(allowed)}; got {value!r}")
-    for name, value in (("--length", length), ("--duration", duration), ("--every", every), ("--cells", cells)):
-        if value is not None and not (np.isfinite(value) and value > 0):
-            _fail(f"{name}: must be a positive number; got {value!r}")
-    if cells is not None and cells < 3:
-        _fail(f"--cells: must be at least 3; got {cells}")
+    from .workflows import TRANSIENT_LIMITS
+
+    for name, value, key in (("--length", length, "length"), ("--duration", duration, "duration"),
+                             ("--every", every, "duration"), ("--cells", cells, "cells")):
+        lo, hi = TRANSIENT_LIMITS[key]
+        if value is not None and not (np.isfinite(value) and lo <= value <= hi):
+            _fail(f"{name}: must be in [{lo:g}, {hi:g}]; got {value!r}")
     try:
         settings = settings_from_case(case, length, duration, feed, entry, initial, cells, every)
     except ValueError as exc:
@@ -1175,6 +1180,8 @@ def _transient_into(case, th, length, feed, entry, initial, duration, cells, eve
                                     cells=cells, every=every, hd_range=hd_range, grid_points=n, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
+        except ChuteError as exc:  # e.g. a [transient] value of the case out of range
+            _fail(str(exc))
     written = result.to_files(target, plot=plot and case.output.plot)
     return result.run, written
 

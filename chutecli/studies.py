@@ -80,6 +80,8 @@ def load_study(path) -> Study:
         raise CaseError(f"{source}: not valid TOML: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CaseError(f"{source}: not valid TOML for a study: nested too deeply") from None
     known = {"case", "theta_deg", "hd_range", "grid_points", "vary", "sets"}
     for key in raw:
         if key not in known:

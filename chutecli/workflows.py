@@ -290,6 +290,8 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
         raise ArgumentError(f"sweep: overshoot: must be a number in [1e-06, 0.5], got {overshoot!r}")
     if resume and checkpoint is None:
         raise ArgumentError("sweep: resume: needs a checkpoint folder to resume from")
+    if checkpoint is not None and not isinstance(checkpoint, (str, Path)):
+        raise ArgumentTypeError(f"sweep: checkpoint: expected a folder path, got {type(checkpoint).__name__}")
     note = _reporter(progress)
     done, todo = {}, []
     for th in thetas:
@@ -852,6 +854,10 @@ class TransientResult:
         return xt_figure(self.run, self.case.name), outflow_figure(self.run, self.case.name)
 
 
+#: Ranges of a transient run: a chute of 1 d to 1e7 d, up to 1e7 (d/g)^½ (a day for 1 mm beads), 3–1e5 cells.
+TRANSIENT_LIMITS = {"length": (1.0, 1e7), "duration": (1e-6, 1e7), "cells": (3, 100_000)}
+
+
 def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, initial=None, duration=None,
               cells=None, every=None, hd_range=None, grid_points=None, progress=False) -> TransientResult:
     """Simulate a chute of finite length in time (``chute transient``): feed steps, entry, moving fronts.
@@ -887,13 +893,36 @@ def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, in
     from .analysis.curves import curves_for
     from .analysis.transient import TransientError, law_from_curves, settings_from_case, simulate
 
+    from .analysis.transient import ENTRY_CONDITIONS, INITIAL_CONDITIONS
+
     case = checked_arguments("transient", case, theta_deg=theta_deg, grid_points=grid_points)
     hd = _hd_range("transient", hd_range, case)
     n = _grid("transient", case, grid_points)
+    for name, value, (lo, hi) in (("length", length, TRANSIENT_LIMITS["length"]),
+                                  ("duration", duration, TRANSIENT_LIMITS["duration"]),
+                                  ("every", every, TRANSIENT_LIMITS["duration"])):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ArgumentTypeError(f"transient: {name}: expected a number, got {type(value).__name__} {value!r}")
+        if not lo <= value <= hi:
+            raise ArgumentError(f"transient: {name}: must be in [{lo:g}, {hi:g}], got {value!r}")
+    if cells is not None:
+        _positive_int("transient", "cells", cells, *TRANSIENT_LIMITS["cells"])
+    for name, value, allowed in (("entry", entry, ENTRY_CONDITIONS), ("initial", initial, INITIAL_CONDITIONS)):
+        if value is not None and value not in allowed:
+            raise ArgumentError(f"transient: {name}: must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    if feed is not None and not isinstance(feed, str):
+        raise ArgumentTypeError(f"transient: feed: expected a string 'TIME:FEED, ...', got {type(feed).__name__}")
     try:
         settings = settings_from_case(case, length, duration, feed, entry, initial, cells, every)
     except ValueError as exc:
-        raise ArgumentError(f"transient: {exc}") from None
+        raise ArgumentError(f"transient: feed: {exc}") from None
+    for name, (lo, hi) in TRANSIENT_LIMITS.items():  # the case's [transient] values too
+        value = getattr(settings, name, None)
+        if value is not None and not lo <= value <= hi:
+            raise ArgumentError(f"transient: {name} (from the case's [transient]): must be in [{lo:g}, {hi:g}], "
+                                f"got {value!r}")
     note = _reporter(progress)
     th = case.flow.theta_deg
     note(f"transient {case.name}: tracing the steady curves at θ = {th:g}°")

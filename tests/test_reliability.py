@@ -446,3 +446,44 @@ def test_api_wrong_types_are_type_errors_and_replaced_sections_are_caught():
         chutecli.solve(dataclasses.replace(case, material=None))
     with pytest.raises(ArgumentError, match="lnT_range"):
         chutecli.solve(case, scan={"lnT_range": (-1e308, 1e308)})
+
+
+# Found by the second hostile run -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("link", ["inclinations", "inclinations/theta-16"])
+def test_a_sweep_never_writes_through_a_link_out_of_its_folder(tmp_path, link):
+    out, ext = tmp_path / "o", tmp_path / "ext"
+    ext.mkdir()
+    (out / link).parent.mkdir(parents=True, exist_ok=True)
+    (out / link).symlink_to(ext)
+    result = invoke(["sweep", "--theta", "16", "--hd", "9:10", *FAST, "--out", out])
+    assert "link" in one_error_line(result)
+    assert list(ext.iterdir()) == []
+
+
+def test_a_dangling_link_as_output_folder_is_refused(tmp_path):
+    (tmp_path / "dl").symlink_to(tmp_path / "nowhere" / "x")
+    assert "broken symbolic link" in one_error_line(invoke(["solve", *FAST, "--out", tmp_path / "dl"]))
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_a_deeply_nested_case_file_is_one_line(tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("name = 'x'\n[sweep]\ntheta_deg = " + "[" * 5000 + "]" * 5000 + "\n", encoding="utf-8")
+    assert "nested too deeply" in one_error_line(invoke(["solve", path, *FAST]))
+
+
+@pytest.mark.parametrize("kwargs, error", [({"length": -1}, ArgumentError), ({"length": 1e-300}, ArgumentError),
+                                           ({"duration": float("nan")}, ArgumentError), ({"cells": 0}, ArgumentError),
+                                           ({"cells": 2.5}, ArgumentTypeError), ({"length": "100"}, ArgumentTypeError),
+                                           ({"entry": "x"}, ArgumentError), ({"feed": 3}, ArgumentTypeError)])
+def test_transient_arguments_are_checked_before_any_work(monkeypatch, kwargs, error):
+    monkeypatch.setattr("chutecli.analysis.curves.curves_for", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(error):
+        chutecli.transient(chutecli.default_case(), **{"feed": "0:10", **kwargs})
+
+
+def test_sweep_checkpoint_type_is_checked_first(monkeypatch):
+    monkeypatch.setattr("chutecli.tracing.sweep_inclination", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ArgumentTypeError, match="checkpoint"):
+        chutecli.sweep(chutecli.default_case(), theta_deg=16, checkpoint=42)

@@ -104,6 +104,7 @@ class OutputFolder:
     def __init__(self, root: Path, where: str):
         # One resolution of the path for everything (``link/../out`` means what the OS makes of it,
         # where the writers will write), so that no check and no write disagree about the folder.
+        self.given = Path(root)
         self.root = Path(os.path.realpath(root))
         self.where = where
         self.written: set[str] = set()
@@ -113,7 +114,15 @@ class OutputFolder:
 
     # -- opening ---------------------------------------------------------------
     def __enter__(self) -> "OutputFolder":
-        check_writable(self.root, self.where)
+        check_writable(self.given, self.where)  # the path as given: a dangling link is refused there
+        # the subfolders chute writes into, and what is in them, must not lead out through a link
+        subs = ["inclinations", "rows", *[p.name for p in self._subfolders("compare-")]]
+        folders = [f for sub in subs for f in (self.root / sub, self.root / sub / "inclinations")]
+        inner = [q for f in folders if f.is_dir() and not f.is_symlink() for q in f.iterdir()]
+        for p in folders + inner:
+            if p.is_symlink():
+                raise OutputError(f"{self.where}: {p.relative_to(self.root)} is a link; chute writes only "
+                                  f"inside the output folder (remove the link)")
         for name, kind in ((MANIFEST, "the manifest"), (LOCK, "the lock file")):
             p = self.root / name
             if (p.exists() or p.is_symlink()) and (p.is_dir() or p.is_symlink()):
@@ -295,6 +304,14 @@ class OutputFolder:
             path.unlink(missing_ok=True)
             self._prune(path.parent)
         self.written.clear()
+        # folders chute made for files that never arrived (a write that failed half way)
+        for folder in sorted((p for p in self.root.rglob("*") if p.is_dir() and not p.is_symlink()
+                              and p.name.startswith(("theta-", "inclinations", "compare-", "rows", "theta_deg="))),
+                             key=lambda p: -len(p.parts)):
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
         self._remove_created()
 
     def _prune(self, folder: Path):
@@ -347,7 +364,13 @@ def staged_directory(target: Path):
     """
     # realpath: tempfile makes its names absolute by collapsing ``..`` as text, which disagrees with the
     # system about ``link/../out``
+    lexical = Path(os.path.abspath(target))
     target = Path(os.path.realpath(target))
+    for folder in _ACTIVE:  # a subfolder of an open output folder must not lead out of it through a link
+        if lexical == folder.given.absolute() or folder.given.absolute() in lexical.parents:
+            if target != folder.root and folder.root not in target.parents:
+                raise OutputError(f"{folder.where}: {lexical.relative_to(folder.given.absolute())} leads out of "
+                                  f"the output folder through a link; chute writes only inside it")
     target.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=target))
     try:
