@@ -286,8 +286,10 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
     hd = _hd_range("sweep", hd_range, case)
     n = _grid("sweep", case, grid_points)
     jobs = _positive_int("sweep", "jobs", jobs)
-    if isinstance(overshoot, bool) or not isinstance(overshoot, numbers.Real) or not 1e-6 <= overshoot <= 0.5:
-        raise ArgumentError(f"sweep: overshoot: must be a number in [1e-06, 0.5], got {overshoot!r}")
+    if isinstance(overshoot, bool) or not isinstance(overshoot, numbers.Real):
+        raise ArgumentTypeError(f"sweep: overshoot: expected a number, got {type(overshoot).__name__} {overshoot!r}")
+    if not 1e-6 <= overshoot <= 0.5:
+        raise ArgumentError(f"sweep: overshoot: must be in [1e-06, 0.5], got {overshoot!r}")
     if resume and checkpoint is None:
         raise ArgumentError("sweep: resume: needs a checkpoint folder to resume from")
     if checkpoint is not None and not isinstance(checkpoint, (str, Path)):
@@ -508,8 +510,10 @@ def states(case: Case, *, theta_deg=None, H_over_d=None, flow_rate=None, grid_po
 
     case = checked_arguments("states", case, theta_deg=theta_deg, H_over_d=H_over_d, grid_points=grid_points)
     if flow_rate is not None:
-        if isinstance(flow_rate, bool) or not isinstance(flow_rate, numbers.Real) or \
-                not (np.isfinite(flow_rate) and flow_rate > 0):
+        if isinstance(flow_rate, bool) or not isinstance(flow_rate, numbers.Real):
+            raise ArgumentTypeError(f"states: flow_rate: expected a number or None, got {type(flow_rate).__name__} "
+                                    f"{flow_rate!r}")
+        if not (np.isfinite(flow_rate) and flow_rate > 0):
             raise ArgumentError(f"states: flow_rate: must be a positive number, got {flow_rate!r}")
         if H_over_d is not None:
             raise ArgumentError("states: give H_over_d or flow_rate, not both")

@@ -128,6 +128,8 @@ def test_compare_and_its_files(tmp_path):
     ("profiles", {"hd": [5, 1e6]}, CaseError, "profiles: H_over_d"),
     ("profiles", {"start": "middle"}, ArgumentError, "profiles: start"),
     ("states", {"flow_rate": -1}, ArgumentError, "states: flow_rate"),
+    ("states", {"flow_rate": "x"}, ArgumentTypeError, "states: flow_rate"),
+    ("sweep", {"theta_deg": 16, "overshoot": "x"}, ArgumentTypeError, "sweep: overshoot"),
     ("compare", {"data": 3}, ArgumentTypeError, "compare: data"),
     ("compare", {"data": "no-such.csv"}, chutecli.DataError, "no-such.csv: no such file"),
     ("fit", {"data": DATA, "vary": "bogus"}, ArgumentError, "fit: vary"),
