@@ -43,6 +43,7 @@ __all__ = [
     "Case",
     "CaseError",
     "FREE_SURFACE_CONDITIONS",
+    "FREE_SURFACE_NEEDS",
     "Flow",
     "MATERIAL_PRESETS",
     "Material",
@@ -63,6 +64,7 @@ __all__ = [
     "parse_theta_values",
     "presets",
     "validate_case",
+    "with_free_surface",
 ]
 
 # ---------------------------------------------------------------------------
@@ -756,11 +758,14 @@ def _onset_below_packing(v: dict[str, Any]):
     )
 
 
+#: The [model] options a free-surface condition needs, and their values.  The exponential tail
+#: (5.4)–(5.6) exists only with the kinetic pressure (with p_k = 0 the stress falls as ν², not ν, and
+#: there is no tail), and the paper derived it with f4 = 0.
+FREE_SURFACE_NEEDS: dict[str, dict[str, bool]] = {"asymptotic": {"kinetic_pressure": True, "f4": False}}
+
+
 def _asymptote_needs_full_theory(v: dict[str, Any]):
-    # The exponential tail (5.4)–(5.6) exists only with the kinetic pressure
-    # (with p_k = 0 the stress falls as ν², not ν, and there is no tail), and
-    # the paper derived it with f4 = 0.
-    if v["free_surface"] != "asymptotic" or (v["kinetic_pressure"] and not v["f4"]):
+    if all(v[key] == value for key, value in FREE_SURFACE_NEEDS.get(v["free_surface"], {}).items()):
         return None
     return (
         "free_surface",
@@ -1308,6 +1313,14 @@ def apply_overrides(case: Case, assignments: list[str], source: str = "--set") -
         table[key] = _parse_override_value(rhs, kspec)
         loc.overrides[(section, key)] = where
     return _build_case(raw, loc, default_name=case.name)
+
+
+def with_free_surface(case: Case, name: str, source: str = "--set") -> Case:
+    """The case with free-surface condition ``name`` and the [model] options that condition needs
+    (:data:`FREE_SURFACE_NEEDS`), validated as :func:`apply_overrides` does; errors name ``source``."""
+    needs = FREE_SURFACE_NEEDS.get(name, {})
+    return apply_overrides(case, [f"model.free_surface={name}"]
+                           + [f"model.{key}={str(value).lower()}" for key, value in needs.items()], source=source)
 
 
 def dump_case_toml(case: Case, path: str | Path) -> None:

@@ -202,13 +202,14 @@ class SweepResult:
                        for r in self.inclinations for a, b, n in r.intervals],
                       ["theta_deg", "mdot_star_min", "mdot_star_max", "stable_states"])
 
-    def to_files(self, folder, plot: bool = True) -> Path:
+    def to_files(self, folder, plot: bool = True, inclinations: bool = True) -> Path:
         """Write exactly the files of ``chute sweep`` (curves.csv, jumps.csv, sweep.json, curves.png,
-        inclinations/theta-<θ>/) into ``folder``, through the same writers."""
+        inclinations/theta-<θ>/) into ``folder``, through the same writers.  ``inclinations=False``
+        leaves out inclinations/, for a sweep that wrote them there as they finished (``checkpoint``)."""
         from .output.sweep_files import fingerprint, write_combined, write_inclination
 
         folder = Path(folder)
-        for r in self.inclinations:
+        for r in self.inclinations if inclinations else ():
             write_inclination(r, folder, fingerprint(self.case, r.theta_deg, self.hd_range, self.grid_points,
                                                      self.overshoot))
         write_combined(self.case, list(self.inclinations), folder, self.hd_range, self.grid_points, plot=plot)
@@ -226,6 +227,33 @@ class SweepResult:
         _draw_curves(ax, list(self.inclinations), plt.cm.viridis(np.linspace(0.0, 0.9, max(len(self.inclinations),
                                                                                            1))))
         return ax
+
+
+def free_surface_comparison_folder(folder, other_case) -> Path:
+    """Where ``chute sweep --compare-free-surface`` keeps the sweep with ``other_case``'s free-surface
+    condition: ``folder/compare-<condition>/``."""
+    return Path(folder) / f"compare-{other_case.model.free_surface}"
+
+
+def write_free_surface_comparison(first: SweepResult, second: SweepResult, folder, plot: bool = True) -> Path:
+    """The files of ``chute sweep --compare-free-surface``: the combined files of ``second`` (the sweep
+    with the other free-surface condition) in :func:`free_surface_comparison_folder`, its inclinations
+    having been written there as they finished, and with ``plot`` both sets of curves in
+    ``folder/curves-compare.png``.  Returns the subfolder."""
+    from .output.figures import compare_curves_figure, save_figure
+    from .output.files import staged_directory
+
+    folder = Path(folder)
+    sub = free_surface_comparison_folder(folder, second.case)
+    second.to_files(sub, plot=False, inclinations=False)
+    if plot:
+        fig = compare_curves_figure(list(first.inclinations), list(second.inclinations),
+                                    (f"free surface: {first.case.model.free_surface}",
+                                     f"free surface: {second.case.model.free_surface}"),
+                                    title=f"{first.case.name}: free-surface conditions compared")
+        with staged_directory(folder) as stage:
+            save_figure(fig, stage / "curves-compare.png")
+    return sub
 
 
 def _frame(rows, columns=None):

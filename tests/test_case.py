@@ -558,3 +558,28 @@ def test_parse_theta_values_rejects_malformed(text, fragment):
     with pytest.raises(ValueError, match=None) as exc:
         parse_theta_values(text)
     assert fragment in str(exc.value)
+
+
+# ---------------------------------------------------------------------------
+# with_free_surface: a condition together with the model options it needs
+# ---------------------------------------------------------------------------
+
+def test_with_free_surface_sets_the_options_the_condition_needs():
+    reduced = apply_overrides(default_case(), ["model.kinetic_pressure=false", "model.f4=true"])
+    asym = case_mod.with_free_surface(reduced, "asymptotic")
+    assert (asym.model.free_surface, asym.model.kinetic_pressure, asym.model.f4) == ("asymptotic", True, False)
+    assert asym.model == apply_overrides(reduced, ["model.free_surface=asymptotic", "model.kinetic_pressure=true",
+                                                   "model.f4=false"]).model
+    back = case_mod.with_free_surface(asym, "force-balance")  # needs nothing: the other options stay
+    assert (back.model.free_surface, back.model.kinetic_pressure, back.model.f4) == ("force-balance", True, False)
+    for name, needs in case_mod.FREE_SURFACE_NEEDS.items():  # the cross-check refuses what the table requires
+        assert name in case_mod.FREE_SURFACE_CONDITIONS
+        for key, value in needs.items():
+            with pytest.raises(CaseError, match=f"{name}.*needs"):
+                apply_overrides(asym, [f"model.free_surface={name}", f"model.{key}={str(not value).lower()}"])
+
+
+def test_with_free_surface_names_its_source_in_one_line():
+    with pytest.raises(CaseError) as err:
+        case_mod.with_free_surface(default_case(), "no-such-surface", source="--compare-free-surface")
+    assert str(err.value).startswith("--compare-free-surface model.free_surface:") and "\n" not in str(err.value)

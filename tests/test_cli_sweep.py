@@ -637,3 +637,17 @@ def test_solve_mdot_must_be_positive(tmp_path, monkeypatch, value):
     assert "--mdot" in plain(result.stderr)
     assert "Traceback" not in result.stderr
     assert_nothing_written(tmp_path, out)
+
+
+def test_compare_free_surface_sweeps_the_other_condition_with_the_options_it_needs(tmp_path):
+    """--compare-free-surface from a force-balance case with f4 on: the second sweep is asymptotic, and
+    with f4 off (case.with_free_surface applies what the asymptote needs), written to compare-asymptotic/."""
+    out = tmp_path / "o"
+    result = invoke(["sweep", SMOOTH, "--theta", "16", "--hd", "9:11", "--set", "model.f4=true",
+                     "--compare-free-surface", "--out", out, *FAST])
+    assert result.exit_code == 0, result.output
+    first, second = (json.loads((d / "sweep.json").read_text()) for d in (out, out / "compare-asymptotic"))
+    assert first["model"]["free_surface"] == "force-balance" and first["model"]["f4"] is True
+    assert second["model"] == {**first["model"], "free_surface": "asymptotic", "f4": False}
+    assert (out / "compare-asymptotic" / "inclinations" / "theta-16" / "result.json").exists()
+    assert not (out / "curves-compare.png").exists()  # --no-plot

@@ -125,7 +125,8 @@ class Reached(Exception):
 def no_computation(monkeypatch):
     def reached(*args, **kwargs):
         raise Reached()
-    for name in ("solve_case", "_solve_many", "_sweep_into", "_profiles_into", "_compare_into", "_fit_into"):
+    for name in ("solve.solve_case", "solve._solve_many", "sweep._sweep_into", "profiles._profiles_into",
+                 "compare._compare_into", "fit._fit_into"):
         monkeypatch.setattr(f"chutecli.cli.{name}", reached)
 
 

@@ -70,7 +70,7 @@ def test_a_file_stem_that_is_no_label_is_made_one(tmp_path):
 @pytest.mark.parametrize("how", ["file-parent", "virtual-fs", "set-directory"])
 def test_an_unusable_output_folder_is_refused_before_computing(tmp_path, monkeypatch, how):
     calls = []
-    monkeypatch.setattr("chutecli.cli.solve_case", lambda *a, **k: calls.append(1))
+    monkeypatch.setattr("chutecli.cli.solve.solve_case", lambda *a, **k: calls.append(1))
     (tmp_path / "f").write_text("a file")
     opts = {"file-parent": ["--out", tmp_path / "f" / "sub"], "virtual-fs": ["--out", "/proc/chutecli-test/x"],
             "set-directory": ["--set", "output.directory=/proc/chutecli-test"]}[how]
@@ -131,7 +131,7 @@ def test_files_no_run_wrote_are_left_alone(tmp_path):
 
 def test_a_second_writer_of_the_same_folder_is_refused(tmp_path, monkeypatch):
     calls = []
-    monkeypatch.setattr("chutecli.cli.solve_case", lambda *a, **k: calls.append(1))
+    monkeypatch.setattr("chutecli.cli.solve.solve_case", lambda *a, **k: calls.append(1))
     out = tmp_path / "X"
     with OutputFolder(out, "--out X"):
         assert (out / LOCK).exists()
@@ -361,7 +361,7 @@ def test_an_unexpected_exception_is_one_line_with_exit_70(monkeypatch, tmp_path)
 
     def broken(*a, **k):
         raise ZeroDivisionError("a defect")
-    monkeypatch.setattr("chutecli.cli.solve_case", broken)
+    monkeypatch.setattr("chutecli.cli.solve.solve_case", broken)
     result = invoke(["solve", *FAST, "--out", tmp_path / "o"])
     line = one_error_line(result, code=70)
     assert "internal error" in line and "ZeroDivisionError" in line and "Traceback" not in result.stderr

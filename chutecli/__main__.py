@@ -1,0 +1,5 @@
+"""``python -m chutecli``: the ``chute`` command."""
+
+from .cli import main
+
+main()

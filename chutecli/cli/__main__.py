@@ -1,0 +1,5 @@
+"""``python -m chutecli.cli``: the ``chute`` command."""
+
+from . import main
+
+main()
