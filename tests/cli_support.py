@@ -59,10 +59,21 @@ def assert_nothing_written(tmp_path: Path, out: Path, allowed: set[str] = frozen
 
 
 def edited_case(tmp_path: Path, replacements: dict[str, str], name: str = "case.toml") -> Path:
-    """cases/jnj1990-smooth.toml with each line starting with a key prefix replaced."""
+    """cases/jnj1990-smooth.toml with each line starting with a key prefix replaced.
+
+    A key the file leaves to its section's preset (``restitution = ``: table 2
+    is written only in the presets) is added under that section's header."""
+    from chutecli.case import _SECTIONS
+
     lines = SMOOTH.read_text(encoding="utf-8").splitlines()
     for prefix, new_line in replacements.items():
         hits = [i for i, line in enumerate(lines) if line.startswith(prefix)]
+        key = prefix.partition("=")[0].strip()
+        if not hits and prefix.rstrip().endswith("="):
+            owners = [name for name, section in _SECTIONS.items() if section.presets is not None and key in section.keys]
+            assert len(owners) == 1, f"{prefix!r} is in no line of {SMOOTH.name} and no preset section"
+            lines.insert(lines.index(f"[{owners[0]}]") + 1, new_line)
+            continue
         assert len(hits) == 1, f"{prefix!r} matches {len(hits)} lines of {SMOOTH.name}"
         lines[hits[0]] = new_line
     path = tmp_path / name

@@ -130,6 +130,22 @@ def test_rough_case_is_table_2_rough_column():
     assert case.sweep == Sweep(theta_deg=(18.0, 19.0, 20.0), H_over_d_min=1.0, H_over_d_max=60.0)
 
 
+@pytest.mark.parametrize("name, base", [("jnj1990-smooth", TABLE2_SMOOTH), ("jnj1990-rough", TABLE2_ROUGH)])
+def test_case_files_name_the_presets_and_repeat_no_value_of_table_2(tmp_path, name, base):
+    """Table 2 is written once, in the presets: the bundled files give only the preset names, and load to
+    the same case as the file with every value written out (as the files were up to session 6)."""
+    raw = tomllib.loads((CASES / f"{name}.toml").read_text(encoding="utf-8"))
+    assert raw["material"] == {"preset": TABLE2_MATERIAL.preset} and raw["base"] == {"preset": base.name}
+    spelled = copy.deepcopy(raw)
+    spelled["material"].update({k: getattr(TABLE2_MATERIAL, k) for k in CUSTOM_MATERIAL})
+    spelled["base"].update({k: getattr(base, k) for k in ("wall_friction_angle_deg", "wall_restitution",
+                                                            "specularity")})
+    old = load_case(write(tmp_path, spelled, f"{name}.toml"))
+    new = load_case(CASES / f"{name}.toml")
+    assert without_source(old) == without_source(new)
+    assert (new.material.preset, new.base.name) == (TABLE2_MATERIAL.preset, base.name)  # not "(modified)"
+
+
 def test_smooth_file_equals_default_case(monkeypatch):
     monkeypatch.chdir(REPO)
     from_file = load_case("cases/jnj1990-smooth.toml")
@@ -396,7 +412,7 @@ def test_missing_file(tmp_path):
 
 
 def test_allowed_values_are_read_from_the_module_tuples(tmp_path, monkeypatch):
-    monkeypatch.setattr(case_mod, "SOLVER_METHODS", ("newton", "arclength"))
+    monkeypatch.setattr(case_mod.schema, "SOLVER_METHODS", ("newton", "arclength"))  # where validation reads it
     case = load_case(write(tmp_path, edited({"numerics.method": "arclength"})))
     assert case.numerics.method == "arclength"
 

@@ -1,17 +1,8 @@
-"""Case files: one chute problem described in TOML, validated into frozen dataclasses.
+"""Checking a case: the key table (type, default, unit spellings, check of every key), the checks
+across keys, and building a :class:`~chutecli.case.schema.Case` from a parsed TOML table.
 
-A case names the material (paper table 2, docs/model.md §2), the base, the model
-variant, the flow (θ and H/d), the numerics, the output and an optional sweep.
-Dimensional inputs are CGS, as in the paper; the unit is part of every key name
-(``diameter_cm``), and a few keys accept an SI spelling (``diameter_mm``) that is
-converted on reading.
-
-Validation is driven by the table :data:`_SECTIONS`: each key is one
-:class:`_Key` line (type, default, check). Every violation raises
-:class:`CaseError` with a one-line message ``"<source>: <section.key>: <why>"``
-so that a user can go straight to the offending line.
-
-Reference: P. C. Johnson, P. Nott & R. Jackson, J. Fluid Mech. 210 (1990) 501–535.
+Every violation raises :class:`CaseError` with a one-line message
+``"<source>: <section.key>: <why>"``.
 """
 
 from __future__ import annotations
@@ -32,494 +23,13 @@ try:
 except ModuleNotFoundError:  # Python 3.10: same parser, different name
     import tomli as tomllib  # type: ignore[no-redef]
 
-import tomli_w
-
 from chutecli.errors import CaseError
-from chutecli.model.parameters import FlowParameters, make_flow_parameters
 
-__all__ = [
-    "BASE_PRESETS",
-    "Base",
-    "Case",
-    "CaseError",
-    "FREE_SURFACE_CONDITIONS",
-    "FREE_SURFACE_NEEDS",
-    "Flow",
-    "MATERIAL_PRESETS",
-    "Material",
-    "ModelOptions",
-    "Numerics",
-    "Output",
-    "SOLVER_METHODS",
-    "START_STRATEGIES",
-    "Sweep",
-    "TRANSIENT_ENTRIES",
-    "TRANSIENT_INITIAL",
-    "Transient",
-    "apply_overrides",
-    "default_case",
-    "dump_case_toml",
-    "load_case",
-    "parse_feed_steps",
-    "parse_theta_values",
-    "presets",
-    "validate_case",
-    "with_free_surface",
-]
-
-# ---------------------------------------------------------------------------
-# Allowed values and presets.  Validation looks these up at call time, so a
-# solver that adds a method only has to extend the tuple.
-# ---------------------------------------------------------------------------
-
-FREE_SURFACE_CONDITIONS: tuple[str, ...] = ("force-balance", "asymptotic")
-START_STRATEGIES: tuple[str, ...] = ("loose", "dense")
-SOLVER_METHODS: tuple[str, ...] = ("newton", "picard")
-TRANSIENT_ENTRIES: tuple[str, ...] = ("dense", "loose")
-TRANSIENT_INITIAL: tuple[str, ...] = ("empty", "steady")
-
-#: Bases of paper table 2 (docs/model.md §2): δ [deg], e_w, φ′.
-BASE_PRESETS: dict[str, dict[str, float]] = {
-    "smooth-aluminium": {
-        "wall_friction_angle_deg": 12.3,
-        "wall_restitution": 0.91,
-        "specularity": 0.25,
-    },
-    "160-grit": {
-        "wall_friction_angle_deg": 15.0,
-        "wall_restitution": 0.80,
-        "specularity": 0.60,
-    },
-}
-
-#: The glass beads of paper table 2 (docs/model.md §2), in CGS units.
-MATERIAL_PRESETS: dict[str, dict[str, float]] = {
-    "jnj1990-glass-beads": {
-        "diameter_cm": 0.10,
-        "particle_density_g_cm3": 2.90,
-        "internal_friction_angle_deg": 28.5,
-        "restitution": 0.91,
-        "anisotropy": 2.0,
-        "close_packing": 0.65,
-        "friction_onset": 0.50,
-        "friction_coefficient_dyn_cm2": 0.5,
-        "friction_exponent_n": 5.0,
-        "friction_exponent_p": 2.0,
-        "gravity_cm_s2": 981.0,
-    },
-}
-
-# Appended to a preset's name when explicit keys change one of its values; it
-# is stripped again when the case is written out, so the file stays loadable.
-_MODIFIED = " (modified)"
-_CUSTOM_BASE = "custom"
-_BUILTIN_SOURCE = "<built-in>"
-
-# Densest packing of equal spheres (FCC/HCP), π/(3√2): no ν0 can exceed it.
-_FCC_PACKING = 0.7405
-
-# A range such as "0:90:1e-9" would otherwise try to build a huge tuple.
-_MAX_ANGLES = 10_000
-
-#: Limits of the numerical options (README "Limits"): beyond them an answer is no longer an answer
-#: (a tolerance that stops Newton before it converges), or the run cannot finish (memory, round-off).
-#: 20001 points: 4 s for one Newton solve, residual round-off floor ~5e-11 (≈ N × 2e-15), under the
-#: default tolerance with room; the scaled residual of the box scheme stops meaning "converged"
-#: above 1e-6 (Newton converges quadratically: every converged default solve is below 1e-10).
-GRID_POINTS_RANGE = (3, 20001)
-TOLERANCE_RANGE = (1e-13, 1e-6)
-MAX_ITERATIONS_RANGE = (1, 10_000)
-#: ε of the smoothed kink is relative to the collisional pressure; 0.1 already rounds it visibly.
-LOCK_SMOOTHING_RANGE = (0.0, 0.1)
-#: Depths: H/d above 1e4 (10 m of 1 mm beads) overflows the surface scan's exponentials.
-H_OVER_D_RANGE = (0.0, 1e4)
-#: A case name is a label that also names the default output folder ./chute-out/<name>/.
-NAME_MAX_LENGTH = 100
-#: Case files above this size are refused before they are read (a case is a few hundred bytes).
-MAX_CASE_FILE_BYTES = 1 << 20
-
-
-# ---------------------------------------------------------------------------
-# The resolved case.
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Material:
-    """The granular material (paper table 2; docs/model.md §2).
-
-    Attributes
-    ----------
-    diameter_cm : float
-        Particle diameter d [cm].
-    particle_density_g_cm3 : float
-        Particle (solid) density ρp [g/cm³].
-    internal_friction_angle_deg : float
-        Internal angle of friction φ [deg].
-    restitution : float
-        Particle–particle coefficient of restitution e_p [-].
-    anisotropy : float
-        Anisotropy constant α in f2 [-].
-    close_packing : float
-        Random close packing ν0 [-].
-    friction_onset : float
-        Solids fraction ν_min at which friction starts, (2.18) [-].
-    friction_coefficient_dyn_cm2 : float
-        Fr of (2.18) [dyn/cm² = g/(cm·s²)].
-    friction_exponent_n, friction_exponent_p : float
-        Exponents n and p of (2.18) [-].
-    gravity_cm_s2 : float
-        Gravitational acceleration g [cm/s²].
-    preset : str or None
-        Name of the preset the values came from, with " (modified)" appended
-        when explicit keys changed any of them; None when no preset was used.
-    """
-
-    diameter_cm: float
-    particle_density_g_cm3: float
-    internal_friction_angle_deg: float
-    restitution: float
-    anisotropy: float
-    close_packing: float
-    friction_onset: float
-    friction_coefficient_dyn_cm2: float
-    friction_exponent_n: float
-    friction_exponent_p: float
-    gravity_cm_s2: float
-    preset: str | None = None
-
-
-@dataclass(frozen=True)
-class Base:
-    """The chute base (paper table 2; docs/model.md §2).
-
-    Attributes
-    ----------
-    name : str
-        Preset name, the preset name with " (modified)" when explicit keys
-        changed it, or "custom".
-    wall_friction_angle_deg : float
-        Wall angle of friction δ [deg].
-    wall_restitution : float
-        Particle–wall coefficient of restitution e_w [-].
-    specularity : float
-        Specularity coefficient φ′ [-].
-    """
-
-    name: str
-    wall_friction_angle_deg: float
-    wall_restitution: float
-    specularity: float
-
-
-@dataclass(frozen=True)
-class ModelOptions:
-    """Which variant of the equations to solve (docs/model.md §3–§4).
-
-    Attributes
-    ----------
-    kinetic_pressure : bool
-        Full f1 (True) or the paper's "p_k = 0" variant (False).
-    f4 : bool
-        Keep the ∇ν-driven energy flux f4 (the paper drops it).
-    free_surface : str
-        Condition at Y = 1, one of :data:`FREE_SURFACE_CONDITIONS`.
-    matching_volume_fraction : float
-        ν⁰ at the matching height, with ``free_surface = "asymptotic"``.
-    """
-
-    kinetic_pressure: bool = True
-    f4: bool = False
-    free_surface: str = "force-balance"
-    matching_volume_fraction: float = 0.001
-
-
-@dataclass(frozen=True)
-class Flow:
-    """The flow to compute.
-
-    Attributes
-    ----------
-    theta_deg : float
-        Chute inclination θ [deg], in (0, 90).
-    H_over_d : float
-        Layer depth A = H/d [-], > 0.
-    """
-
-    theta_deg: float
-    H_over_d: float
-
-
-@dataclass(frozen=True)
-class Numerics:
-    """Discretisation and solver settings.
-
-    Attributes
-    ----------
-    grid_points : int
-        Number of grid points across the layer (≥ 3).
-    tolerance : float
-        Newton stopping tolerance on the scaled residual [-].
-    max_iterations : int
-        Newton iteration limit.
-    lock_smoothing : float
-        Width of the smoothed max(0, ·) in the locking rule [-]; 0 is sharp.
-    start : str
-        Initial-guess strategy, one of :data:`START_STRATEGIES`.
-    method : str
-        Solver, one of :data:`SOLVER_METHODS`.
-    """
-
-    grid_points: int = 161
-    tolerance: float = 1e-10
-    max_iterations: int = 60
-    lock_smoothing: float = 0.0
-    start: str = "loose"
-    method: str = "newton"
-
-
-@dataclass(frozen=True)
-class Output:
-    """Where results go.
-
-    Attributes
-    ----------
-    directory : str
-        Output directory, as given (relative paths are relative to the
-        working directory of the run, not to the case file).
-    plot : bool
-        Whether to draw figures.
-    """
-
-    directory: str = "chute-out"
-    plot: bool = True
-
-
-@dataclass(frozen=True)
-class Sweep:
-    """A family of solutions: inclinations, each traced over a range of depth.
-
-    Attributes
-    ----------
-    theta_deg : tuple of float
-        Inclinations θ [deg], each in (0, 90); empty for no sweep.
-    H_over_d_min, H_over_d_max : float
-        Range of A = H/d [-] traced at each inclination.
-    """
-
-    theta_deg: tuple[float, ...] = ()
-    H_over_d_min: float = 1.0
-    H_over_d_max: float = 60.0
-
-
-@dataclass(frozen=True)
-class Parallel:
-    """Where parallel work runs.
-
-    Attributes
-    ----------
-    scheduler : str
-        Address of a dask.distributed scheduler (``"tcp://host:8786"``) for
-        ``sweep``, ``compare`` and ``fit``; empty: local processes (``--jobs``).
-        ``--scheduler`` and ``$CHUTECLI_SCHEDULER`` are the other ways to give it.
-    """
-
-    scheduler: str = ""
-
-
-@dataclass(frozen=True)
-class Transient:
-    """A transient run along a chute (``chute transient``).
-
-    Lengths are in particle diameters d and times in (d/g)^½, or in metres
-    and seconds with the ``_m``/``_s`` spellings, converted with the case's d
-    and g when the run is set up (give one spelling of each).  None: the
-    command's default.
-
-    Attributes
-    ----------
-    length, length_m : float or None
-        Chute length [d] or [m].
-    duration, duration_s : float or None
-        Simulated time [(d/g)^½] or [s].
-    output_interval, output_interval_s : float or None
-        Time between snapshots in xt.csv [(d/g)^½] or [s].
-    feed : str or None
-        Feed steps ``"TIME:FEED, ..."``: ṁ* from each time [(d/g)^½] on.
-    entry : str
-        One of :data:`TRANSIENT_ENTRIES`.
-    initial : str
-        One of :data:`TRANSIENT_INITIAL`.
-    cells : int
-        Finite-volume cells along the chute.
-    """
-
-    length: float | None = None
-    length_m: float | None = None
-    duration: float | None = None
-    duration_s: float | None = None
-    output_interval: float | None = None
-    output_interval_s: float | None = None
-    feed: str | None = None
-    entry: str = "dense"
-    initial: str = "empty"
-    cells: int = 1000
-
-
-@dataclass(frozen=True)
-class Case:
-    """A fully resolved and validated chute problem.
-
-    Attributes
-    ----------
-    name : str
-        Case name (default: the file stem).
-    source : str
-        Path of the file as given, or "<built-in>"; used in error messages.
-    description : str
-        Free text.
-    material, base, model, flow, numerics, output, sweep, transient
-        The sections of the case file.
-    """
-
-    name: str
-    source: str
-    description: str
-    material: Material
-    base: Base
-    model: ModelOptions
-    flow: Flow
-    numerics: Numerics
-    output: Output
-    sweep: Sweep
-    transient: Transient = field(default_factory=Transient)
-    parallel: Parallel = field(default_factory=Parallel)
-
-    def flow_parameters(
-        self, theta_deg: float | None = None, H_over_d: float | None = None
-    ) -> FlowParameters:
-        """Dimensionless groups (3.9)–(3.10) of this case.
-
-        Parameters
-        ----------
-        theta_deg : float, optional
-            Inclination θ [deg] to use instead of ``flow.theta_deg``.
-        H_over_d : float, optional
-            Depth A = H/d [-] to use instead of ``flow.H_over_d``.
-
-        Returns
-        -------
-        FlowParameters
-            With ``kinetic_pressure`` and ``include_f4`` taken from ``model``.
-
-        Raises
-        ------
-        CaseError
-            If an override is out of range (see :meth:`with_flow`).
-        """
-        case = self.with_flow(theta_deg, H_over_d)
-        m, b = case.material, case.base
-        return make_flow_parameters(
-            H_over_d=case.flow.H_over_d,
-            theta_deg=case.flow.theta_deg,
-            e_p=m.restitution,
-            e_w=b.wall_restitution,
-            specularity=b.specularity,
-            alpha=m.anisotropy,
-            nu0=m.close_packing,
-            nu_min=m.friction_onset,
-            fr_dyn_cm2=m.friction_coefficient_dyn_cm2,
-            n=m.friction_exponent_n,
-            p=m.friction_exponent_p,
-            phi_deg=m.internal_friction_angle_deg,
-            delta_deg=b.wall_friction_angle_deg,
-            rho_p_g_cm3=m.particle_density_g_cm3,
-            d_cm=m.diameter_cm,
-            g_cm_s2=m.gravity_cm_s2,
-            kinetic_pressure=case.model.kinetic_pressure,
-            include_f4=case.model.f4,
-            free_surface=case.model.free_surface,
-            matching_volume_fraction=case.model.matching_volume_fraction,
-        )
-
-    def with_flow(
-        self, theta_deg: float | None = None, H_over_d: float | None = None,
-        names: tuple[str, str] = ("--theta", "--hd"),
-    ) -> "Case":
-        """A copy with another inclination and/or depth, validated as in a file.
-
-        Parameters
-        ----------
-        theta_deg : float, optional
-            Inclination θ [deg], in (0, 90).
-        H_over_d : float, optional
-            Depth A = H/d [-], > 0.
-
-        Raises
-        ------
-        CaseError
-            Messages name ``names``: by default the command-line options
-            ``--theta`` and ``--hd``, since that is where these values usually
-            come from; the Python API names its arguments.
-        """
-        keys = _SECTIONS["flow"].keys
-        flow = self.flow
-        if theta_deg is not None:
-            flow = dataclasses.replace(
-                flow, theta_deg=_validated(keys["theta_deg"], theta_deg, names[0])
-            )
-        if H_over_d is not None:
-            flow = dataclasses.replace(
-                flow, H_over_d=_validated(keys["H_over_d"], H_over_d, names[1])
-            )
-        return self if flow is self.flow else dataclasses.replace(self, flow=flow)
-
-    def replace(self, **assignments: Any) -> "Case":
-        """A copy with some keys changed, validated exactly as ``--set`` is.
-
-        Keys are ``"section.key"`` (pass them with ``**{...}``) or the
-        top-level ``name``/``description``; values are Python values::
-
-            case.replace(**{"base.specularity": 0.3, "model.f4": True})
-
-        Raises
-        ------
-        CaseError
-            ``"replace base.specularity: must be in [0, 1], got 2"``.
-        """
-        from .errors import ArgumentTypeError
-
-        texts = []
-        for key, value in assignments.items():
-            try:
-                literal = tomli_w.dumps({"v": value}).partition("=")[2].strip()
-            except (TypeError, ValueError):
-                raise ArgumentTypeError(f"replace {key}: a value a case file could hold is needed, got "
-                                        f"{type(value).__name__}") from None
-            texts.append(f"{key}={literal}")
-        return apply_overrides(self, texts, source="replace")
-
-    def to_dict(self) -> dict[str, Any]:
-        """The resolved case in the TOML schema (CGS keys), ready for TOML/JSON.
-
-        Presets are recorded by name (without " (modified)") next to every
-        resolved value, so loading the result gives this case back.
-        """
-        out: dict[str, Any] = {"name": self.name, "description": self.description}
-        for section, spec in _SECTIONS.items():
-            obj = getattr(self, section)
-            table: dict[str, Any] = {}
-            if spec.presets is not None:
-                label = getattr(obj, spec.label_field)
-                if label is not None and label != spec.no_preset_label:
-                    table["preset"] = label.removesuffix(_MODIFIED)
-            for key, kspec in spec.keys.items():
-                value = getattr(obj, key)
-                if value is None:  # an optional key left to the command's default: TOML has no null
-                    continue
-                table[key] = list(value) if kspec.kind == "angles" else value
-            out[section] = table
-        return out
+from . import schema
+from .table2 import BASE_PRESETS, MATERIAL_PRESETS
+from .schema import (_CUSTOM_BASE, _FCC_PACKING, _MAX_ANGLES, _MODIFIED, GRID_POINTS_RANGE, H_OVER_D_RANGE,
+                     LOCK_SMOOTHING_RANGE, MAX_ITERATIONS_RANGE, NAME_MAX_LENGTH, TOLERANCE_RANGE, Base, Case, Flow,
+                     Material, ModelOptions, Numerics, Output, Parallel, Sweep, Transient)
 
 
 # ---------------------------------------------------------------------------
@@ -841,7 +351,7 @@ _SECTIONS: dict[str, _Section] = {
         {
             "kinetic_pressure": _Key("bool", True),
             "f4": _Key("bool", False),
-            "free_surface": _Key("string", "force-balance", _one_of(lambda: FREE_SURFACE_CONDITIONS)),
+            "free_surface": _Key("string", "force-balance", _one_of(lambda: schema.FREE_SURFACE_CONDITIONS)),
             # ν⁰ of the asymptote (5.4)–(5.6): small, and below any onset of friction
             "matching_volume_fraction": _Key("number", 0.001, _interval(0.0, 0.05, lo_open=True, hi_open=False)),
         },
@@ -862,8 +372,8 @@ _SECTIONS: dict[str, _Section] = {
             "tolerance": _Key("number", 1e-10, _interval(*TOLERANCE_RANGE, lo_open=False, hi_open=False)),
             "max_iterations": _Key("integer", 60, _interval(*MAX_ITERATIONS_RANGE, lo_open=False, hi_open=False)),
             "lock_smoothing": _Key("number", 0.0, _interval(*LOCK_SMOOTHING_RANGE, lo_open=False, hi_open=False)),
-            "start": _Key("string", "loose", _one_of(lambda: START_STRATEGIES)),
-            "method": _Key("string", "newton", _one_of(lambda: SOLVER_METHODS)),
+            "start": _Key("string", "loose", _one_of(lambda: schema.START_STRATEGIES)),
+            "method": _Key("string", "newton", _one_of(lambda: schema.SOLVER_METHODS)),
         },
     ),
     "output": _Section(
@@ -898,8 +408,8 @@ _SECTIONS: dict[str, _Section] = {
             "output_interval": _Key("number", None, _positive),
             "output_interval_s": _Key("number", None, _positive),
             "feed": _Key("feed", None),
-            "entry": _Key("string", "dense", _one_of(lambda: TRANSIENT_ENTRIES)),
-            "initial": _Key("string", "empty", _one_of(lambda: TRANSIENT_INITIAL)),
+            "entry": _Key("string", "dense", _one_of(lambda: schema.TRANSIENT_ENTRIES)),
+            "initial": _Key("string", "empty", _one_of(lambda: schema.TRANSIENT_INITIAL)),
             "cells": _Key("integer", 1000, _above(2, inclusive=True)),
         },
         cross_checks=(_one_spelling("length"), _one_spelling("duration"), _one_spelling("output_interval")),
@@ -1066,42 +576,6 @@ def _build_case(raw: dict[str, Any], loc: _Locator, default_name: str) -> Case:
     return Case(source=loc.source, **top, **sections)
 
 
-# ---------------------------------------------------------------------------
-# Public entry points.
-# ---------------------------------------------------------------------------
-
-
-def read_small_file(p: Path, limit: int, error: Callable[[str], Exception], what: str) -> bytes:
-    """The bytes of a regular file of at most ``limit`` bytes; raises ``error(why)`` otherwise.
-
-    Devices, pipes and folders are refused before reading (``/dev/zero``
-    would never end), and so is a file larger than any sane input.
-    """
-    import os
-    import stat
-
-    try:
-        info = os.stat(p)
-    except FileNotFoundError:
-        raise error("no such file") from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
-        raise error(f"cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise error(f"is a folder, expected {what}")
-    if not stat.S_ISREG(info.st_mode):
-        raise error(f"not a regular file (a device, pipe or socket), expected {what}")
-    if info.st_size > limit:
-        raise error(f"{info.st_size} bytes is too large for {what} (at most {limit} bytes)")
-    try:
-        with open(p, "rb") as fh:
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise error(f"cannot read: {exc.strerror or exc}") from None
-    if len(data) > limit:
-        raise error(f"too large for {what} (at most {limit} bytes)")
-    return data
-
-
 #: Hashes of cases already found valid by :func:`validate_case` (a case is frozen, so its hash is its value).
 _VALID: set[int] = set()
 
@@ -1120,7 +594,7 @@ def validate_case(case: Any, where: str = "case") -> Case:
     CaseError
         A value of the case is invalid.
     """
-    from .errors import ArgumentTypeError
+    from chutecli.errors import ArgumentTypeError
 
     if not isinstance(case, Case):
         hint = " (read a case file with chutecli.load_case(path))" if isinstance(case, (str, Path)) else ""
@@ -1145,88 +619,6 @@ def validate_case(case: Any, where: str = "case") -> Case:
             _VALID.clear()
         _VALID.add(key)
     return case
-
-
-def load_case(path: str | Path) -> Case:
-    """Read and validate a TOML case file.
-
-    Parameters
-    ----------
-    path : str or path-like
-        The case file. It is named in error messages exactly as given.
-
-    Returns
-    -------
-    Case
-        With ``name`` defaulting to the file stem.
-
-    Raises
-    ------
-    CaseError
-        If the file is missing, unreadable, not TOML, or fails validation.
-    """
-    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
-        from .errors import ArgumentTypeError
-
-        raise ArgumentTypeError(f"load_case: path: expected a file path (str or pathlib.Path), "
-                                f"got {type(path).__name__}")
-    source = str(path)
-    p = Path(path)
-    data = read_small_file(p, MAX_CASE_FILE_BYTES, lambda why: CaseError(f"{source}: {why}"), "a case file")
-    try:
-        # A UTF-8 byte-order mark (some Windows editors write one) is not TOML, but harmless.
-        raw = tomllib.loads(data.decode("utf-8-sig"))
-    except UnicodeDecodeError as exc:
-        raise CaseError(f"{source}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CaseError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise CaseError(f"{source}: not valid TOML for a case: nested too deeply") from None
-    return _build_case(raw, _Locator(source), default_name=p.stem)
-
-
-# The built-in case is written out as data (not read from cases/) so that it
-# exists wherever the package is installed; a test keeps it equal to
-# cases/jnj1990-smooth.toml.
-_DEFAULT_CASE_DATA: dict[str, Any] = {
-    "name": "jnj1990-smooth",
-    "description": (
-        "Built-in case: glass beads on a smooth aluminium base, "
-        "Johnson, Nott & Jackson (1990) table 2; theta 16 deg, H/d 20"
-    ),
-    "material": {"preset": "jnj1990-glass-beads"},
-    "base": {"preset": "smooth-aluminium"},
-    "flow": {"theta_deg": 16.0, "H_over_d": 20.0},
-    "sweep": {"theta_deg": "15:18:0.5", "H_over_d_min": 1.0, "H_over_d_max": 60.0},
-}
-
-
-#: Where the presets' values come from.
-PRESET_SOURCE = ("P. C. Johnson, P. Nott & R. Jackson, J. Fluid Mech. 210 (1990) 501-535, table 2 "
-                 "(glass beads; smooth aluminium and 160-grit sandpaper bases)")
-
-
-def presets() -> dict[str, dict[str, dict[str, Any]]]:
-    """The bundled presets: ``{"material": {name: values}, "base": {name: values}}``.
-
-    Each entry's values are in the case file's keys and units (CGS), with a
-    ``source`` naming where they come from.
-    """
-    return {
-        "material": {name: {**values, "source": PRESET_SOURCE} for name, values in MATERIAL_PRESETS.items()},
-        "base": {name: {**values, "source": PRESET_SOURCE} for name, values in BASE_PRESETS.items()},
-    }
-
-
-def default_case() -> Case:
-    """The built-in case: smooth-aluminium column of table 2, θ = 16°, H/d = 20.
-
-    Returns
-    -------
-    Case
-        Named "jnj1990-smooth", with source "<built-in>".
-    """
-    return _build_case(_DEFAULT_CASE_DATA, _Locator(_BUILTIN_SOURCE), "jnj1990-smooth")
 
 
 def _parse_override_value(text: str, spec: _Key | None) -> Any:
@@ -1321,25 +713,6 @@ def with_free_surface(case: Case, name: str, source: str = "--set") -> Case:
     needs = FREE_SURFACE_NEEDS.get(name, {})
     return apply_overrides(case, [f"model.free_surface={name}"]
                            + [f"model.{key}={str(value).lower()}" for key, value in needs.items()], source=source)
-
-
-def dump_case_toml(case: Case, path: str | Path) -> None:
-    """Write the resolved case as TOML; :func:`load_case` reads it back equal.
-
-    Parameters
-    ----------
-    case : Case
-        The case to write.
-    path : str or path-like
-        Destination; missing parent directories are created.
-    """
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    header = (
-        f"# Resolved chutecli case '{case.name}' (from {case.source}).\n"
-        "# Units are in the key names (CGS, as in Johnson, Nott & Jackson 1990).\n\n"
-    )
-    p.write_text(header + tomli_w.dumps(case.to_dict()), encoding="utf-8")
 
 
 def _decimal(text: str, whole: str) -> Decimal:
