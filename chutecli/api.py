@@ -175,7 +175,7 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
         if not result.converged:
             # The fixed-step scan can be too coarse for a thin shear layer:
             # refine the root with the adaptive integrator and try again.
-            shot = _refine_root(prm, s, _local_spacing(lnT_top, s), smoothing)
+            shot = shooting.refine_root(prm, s, shooting.local_spacing(lnT_top, s), smoothing)
             if shot is not None:
                 zz, ll, gg, uu = shot.at(grid.Y)
                 result = problem.solve(state_from_profiles(prm, uu, ll, gg, zz))
@@ -309,26 +309,6 @@ def find_solutions_at_depths(case, depths, *, theta_deg=None, grid_points=None, 
         sols, _ = _converge_seeds(case.with_flow(H_over_d=float(A)), problem, prm_A, scan, scanned)
         out[float(A)] = sorted(sols, key=lambda s: -s.nu_mean)
     return out
-
-
-def _local_spacing(grid, s):
-    i = int(np.clip(np.searchsorted(grid, s), 1, len(grid) - 1))
-    return float(grid[i] - grid[i - 1])
-
-
-def _refine_root(prm, s, step, smoothing):
-    from scipy.optimize import brentq
-
-
-    def f(v):
-        shot = shooting.shoot(prm, v, smoothing=smoothing)
-        return np.nan if shot is None else shot.mismatch
-
-    a, b = s - step, s + step
-    fa, fb = f(a), f(b)
-    if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0:
-        return None
-    return shooting.shoot(prm, brentq(f, a, b, xtol=1e-10), smoothing=smoothing)
 
 
 def find_solutions(case, *, theta_deg=None, H_over_d=None, grid_points=None, scan=None) -> list[Solution]:

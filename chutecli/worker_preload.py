@@ -28,7 +28,7 @@ except Exception:  # noqa: BLE001
 warnings.simplefilter("ignore", RuntimeWarning)
 
 try:
-    import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of api._refine_root)
+    import scipy.integrate  # noqa: F401  (solve_ivp: the adaptive shot of shooting.refine_root)
     import scipy.optimize  # noqa: F401  (brentq: same)
 
     from . import tracing, workflows  # noqa: F401  (what a worker runs, and the API that submits it)

@@ -101,3 +101,25 @@ def test_crowded_refinement_is_the_same_with_the_kernels(overrides):
     np.testing.assert_array_equal(np.sign(m_new), np.sign(m_ref))
     assert shooting.bracket_roots(g_new, m_new) == shooting.bracket_roots(g_ref, m_ref)
     assert sorted(p_new) == sorted(p_ref)
+
+
+def test_refine_root_lands_on_a_root_of_the_adaptive_shot_inside_its_bracket():
+    """shooting.refine_root (what chutecli.solve and the benchmark fall back on when Newton fails from a
+    scan profile): Brent on the adaptive shot's mismatch within ±local_spacing of a scan estimate.  The
+    independent check is the shot itself: its mismatch vanishes there, and it changes sign across it."""
+    prm = _prm(theta=19.0, hd=10.0)
+    grid, mismatch, _ = shooting.refined_scan(prm, LNT)
+    estimates = _roots(grid, mismatch)
+    assert estimates.size >= 1
+    s = float(estimates[0])
+    step = shooting.local_spacing(grid, s)
+    assert step == pytest.approx(np.diff(grid)[np.clip(np.searchsorted(grid, s), 1, grid.size - 1) - 1])
+    shot = shooting.refine_root(prm, s, step)
+    assert shot is not None and abs(shot.lnT_top - s) <= step
+    scale = np.max(np.abs(mismatch[np.isfinite(mismatch)]))
+    assert abs(shot.mismatch) < 1e-6 * scale
+    below, above = (shooting.shoot(prm, shot.lnT_top + d) for d in (-1e-6, 1e-6))
+    assert below.mismatch * above.mismatch < 0
+    # No sign change in a bracket far from every root: no answer rather than a wrong one.
+    far = float(grid[np.argmax(np.abs(np.where(np.isfinite(mismatch), mismatch, 0.0)))])
+    assert shooting.refine_root(prm, far, 1e-9) is None

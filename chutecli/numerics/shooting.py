@@ -543,6 +543,31 @@ def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=
     return ShotProfile(float(lnT_top), float(mismatch), float(u_slip), sol, float(holdup), float(flow_rate))
 
 
+def local_spacing(grid, s) -> float:
+    """The spacing of the scan ``grid`` (ascending ln T*(1)) at ``s``: the half-width of the bracket
+    :func:`refine_root` searches."""
+    i = int(np.clip(np.searchsorted(grid, s), 1, len(grid) - 1))
+    return float(grid[i] - grid[i - 1])
+
+
+def refine_root(prm: FlowParameters, s, step, smoothing=0.0):
+    """The adaptive shot (:func:`shoot`) at the root of the base mismatch in [s − step, s + step]
+    (Brent's method, xtol 1e-10), or None when the mismatch does not change sign there.
+
+    Used where Newton fails from a fixed-step scan profile that is too coarse for a thin shear layer."""
+    from scipy.optimize import brentq
+
+    def f(v):
+        shot = shoot(prm, v, smoothing=smoothing)
+        return np.nan if shot is None else shot.mismatch
+
+    a, b = s - step, s + step
+    fa, fb = f(a), f(b)
+    if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0:
+        return None
+    return shoot(prm, brentq(f, a, b, xtol=1e-10), smoothing=smoothing)
+
+
 def find_roots(prm: FlowParameters, lnT_range=LN_T_TOP_RANGE, n_scan=145, n_steps=400,
                xtol=1e-10, smoothing=0.0):
     """All ln T*(1) at which the shooting residual vanishes, ascending.
