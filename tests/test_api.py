@@ -23,9 +23,17 @@ import numpy as np
 import pytest
 
 import chutecli
-from chutecli.api import checked_arguments, find_solutions_at_depths, model_options, no_steady_state_hint
+from chutecli import (
+    api,  # attributes looked up in each test: a function moved by a refactor fails only its tests
+)
 from chutecli.case import apply_overrides
-from chutecli.errors import ArgumentError, ArgumentTypeError, CaseError, ChuteError, SolverError
+from chutecli.errors import (
+    ArgumentError,
+    ArgumentTypeError,
+    CaseError,
+    ChuteError,
+    SolverError,
+)
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics import shooting
 
@@ -80,7 +88,7 @@ def _check_refusal(call, error, text, function):
 
 @pytest.mark.parametrize("kwargs, error, text", BAD + SOLVE_ONLY, ids=_ids(BAD + SOLVE_ONLY))
 def test_checked_arguments_names_the_bad_argument(smooth_case, kwargs, error, text):
-    _check_refusal(lambda: checked_arguments("solve", smooth_case, **kwargs), error, text, "solve")
+    _check_refusal(lambda: api.checked_arguments("solve", smooth_case, **kwargs), error, text, "solve")
 
 
 @pytest.mark.parametrize("kwargs, error, text", BAD[:3] + BAD[7:9] + BAD[11:13], ids=_ids(BAD[:3] + BAD[7:9] + BAD[11:13]))
@@ -94,20 +102,20 @@ def test_a_float_scan_count_is_refused_naming_the_key(smooth_case):
     """A float for an integer count: grid_points gives an ArgumentTypeError, the scan counts an
     ArgumentError (today's behaviour; both are ChuteErrors naming the key)."""
     with pytest.raises((ArgumentError, ArgumentTypeError), match=r"^solve: scan: n_steps: expected an integer"):
-        checked_arguments("solve", smooth_case, scan={"n_steps": 2.5})
+        api.checked_arguments("solve", smooth_case, scan={"n_steps": 2.5})
 
 
 def test_checked_arguments_returns_the_case_at_the_requested_flow(smooth_case):
-    case = checked_arguments("solve", smooth_case, theta_deg=17, H_over_d=12.5, grid_points=41, start="dense",
+    case = api.checked_arguments("solve", smooth_case, theta_deg=17, H_over_d=12.5, grid_points=41, start="dense",
                              scan={"n_scan": 50, "lnT_range": (-10, 5)})
     assert (case.flow.theta_deg, case.flow.H_over_d) == (17.0, 12.5)
     assert case.material == smooth_case.material and case.numerics == smooth_case.numerics
-    assert checked_arguments("solve", smooth_case).flow == smooth_case.flow  # None keeps the case's flow
+    assert api.checked_arguments("solve", smooth_case).flow == smooth_case.flow  # None keeps the case's flow
 
 
 def test_model_options_are_the_case_model_section(smooth_case):
     case = apply_overrides(smooth_case, ["model.kinetic_pressure=false"])
-    options = model_options(case)
+    options = api.model_options(case)
     assert options["kinetic_pressure"] is False and options["f4"] is False
     assert options["free_surface"] == "force-balance"
     assert set(options) == set(case.to_dict()["model"]) - {"preset"}
@@ -118,7 +126,7 @@ def test_model_options_are_the_case_model_section(smooth_case):
 def test_no_steady_state_hint_compares_with_the_friction_angles(smooth_case, theta, says):
     """Smooth base: δ = 12.3°, sin φ = sin 28.5° = 0.4772 (table 2), so θ ≤ 12.3° is held by wall friction
     and tan θ > 0.4772 (θ > 25.51°) cannot lock; in between there is nothing to say."""
-    hint = no_steady_state_hint(smooth_case.flow_parameters(theta, 10.0))
+    hint = api.no_steady_state_hint(smooth_case.flow_parameters(theta, 10.0))
     assert (hint == "") if says is None else (says in hint), hint
     assert math.degrees(math.atan(math.sin(math.radians(28.5)))) == pytest.approx(25.51, abs=0.01)
 
@@ -150,7 +158,7 @@ def test_find_solutions_finds_every_root_of_a_fine_uniform_scan(rough_states):
     """The shooting residual (3.5) changes sign once per state.  A uniform scan 40 times finer than the
     solver's 145 points, with no refinement, brackets the same number of roots, and each state's
     ln T*(1) lies within the discretisation error (N = 81) of one of them."""
-    case, sols = rough_states
+    _, sols = rough_states
     prm = sols[0].parameters
     fine = np.linspace(*shooting.LN_T_TOP_RANGE, 40 * 145)
     m = shooting.scan(prm, fine)
@@ -191,7 +199,7 @@ def test_a_warm_start_converges_to_the_cold_solution(smooth_case):
 
 def test_solve_records_the_case_and_its_model(smooth_case):
     sol = chutecli.solve(smooth_case, grid_points=41)
-    assert sol.case_name == smooth_case.name and sol.model == model_options(smooth_case)
+    assert sol.case_name == smooth_case.name and sol.model == api.model_options(smooth_case)
     assert (sol.theta_deg, sol.H_over_d) == (pytest.approx(smooth_case.flow.theta_deg), smooth_case.flow.H_over_d)
 
 
@@ -205,7 +213,7 @@ def test_no_state_is_a_solver_error_with_the_reason(smooth_case):
 
 def test_find_solutions_at_depths_agrees_with_one_depth_at_a_time(rough_case):
     depths = [5.0, 10.0]
-    batch = find_solutions_at_depths(rough_case, depths, theta_deg=19.0, grid_points=41)
+    batch = api.find_solutions_at_depths(rough_case, depths, theta_deg=19.0, grid_points=41)
     assert sorted(batch) == depths
     for A in depths:
         one = chutecli.find_solutions(rough_case, theta_deg=19.0, H_over_d=A, grid_points=41)

@@ -14,13 +14,19 @@ import math
 
 import numpy as np
 import pytest
+from reference_theory import D_CM, NU0, RHO_P, SIN_PHI, G, n_f_ref
 from scipy.integrate import simpson
 
 import chutecli
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
-from chutecli.solution import REGIMES, Solution, classify_regime, locked_length, solution_from_state
-from reference_theory import D_CM, G, NU0, RHO_P, SIN_PHI, n_f_ref
+from chutecli.solution import (
+    REGIMES,
+    Solution,
+    classify_regime,
+    locked_length,
+    solution_from_state,
+)
 
 THETA, HD = 16.0, 20.0
 
@@ -172,7 +178,8 @@ def test_headline_reports_the_properties(converged):
                        "locked_fraction": sol.locked_fraction, "regime": sol.regime,
                        "surface_sharpness_d": sol.surface_sharpness_d,
                        "dense_thickness_d": sol.dense_thickness_d}.items():
-        assert head[key] == value or (value != value and head[key] != head[key]), key  # nan: not resolved
+        same_nan = isinstance(value, float) and math.isnan(value) and math.isnan(head[key])  # not resolved
+        assert head[key] == value or same_nan, key
     assert not any("infinity" in k for k in head)  # a sharp surface has no tail
 
 
