@@ -83,8 +83,9 @@ def summary(ts):
 def local_cluster(workers):
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                        host="127.0.0.1", silence_logs=40)
+    # no dashboard, and the scheduler's HTTP routes on a free port (not 8787, which another cluster may hold)
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                        scheduler_kwargs={"dashboard": False}, host="127.0.0.1", silence_logs=40)
 
 
 def _warm_worker():
