@@ -116,10 +116,12 @@ def _run_task(fn, args):
     from .numerics import compiled
 
     compiled.set_scan_threads(1)
-    if compiled.wanted() and not compiled.cached() and not _run_task.__dict__.get("told"):
-        _run_task.told = True
-        logging.getLogger("distributed.worker").warning(
-            "chutecli: compiling the numba kernels on this worker (first task; cached on disk for the next)")
+    # Asked once per worker process: looking at the on-disk cache costs milliseconds, a task's whole overhead.
+    if not _run_task.__dict__.get("checked"):
+        _run_task.checked = True
+        if compiled.wanted() and not compiled.cached():
+            logging.getLogger("distributed.worker").warning(
+                "chutecli: compiling the numba kernels on this worker (first task; cached on disk for the next)")
     return fn(*args)
 
 
