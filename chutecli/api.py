@@ -16,7 +16,8 @@ from .errors import SolverError
 from .model.equations import volume_fraction_from_logit
 from .model.parameters import FlowParameters
 from .numerics import discretisation as ds
-from .numerics import shooting
+from .numerics import grids, shooting
+from .numerics.grids import clustered_grid, tail_cell  # noqa: F401 (the grid policy lives in numerics.grids)
 from .numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, state_from_profiles
 from .solution import Solution, solution_from_state
 
@@ -129,7 +130,7 @@ def model_options(case) -> dict:
 
 def _problem(case, prm, grid_points=None):
     n = int(grid_points or case.numerics.grid_points)
-    grid = ds.Grid.uniform(n)
+    grid = grids.solve_grid(prm, n)  # under the asymptotic surface each seed gets its clustered grid
     options = NewtonOptions(
         tol=case.numerics.tolerance,
         maxiter=case.numerics.max_iterations,
@@ -187,25 +188,6 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
         elif failure is None or result.residual_norm < failure.residual_norm:
             failure = result
     return _distinct(solutions), failure
-
-
-def tail_cell(prm, T_top, n_uniform):
-    """First cell below the matching height: a tenth of the tail's e-folding length
-    T∞*/A on 161 points, and proportionally smaller on finer grids."""
-    from .model.free_surface import condition
-
-    T_inf = float(np.real(condition(prm).temperature_at_infinity(T_top, prm)))
-    return min(0.1 * T_inf / prm.A * 160.0 / (n_uniform - 1), 0.5 / (n_uniform - 1))
-
-
-def clustered_grid(prm, T_top, n_uniform):
-    """The grid for one solution under the asymptotic surface.
-
-    Every cell halves when ``n_uniform`` − 1 doubles (the first cell and the
-    growth ratio 1.15^(160/(n−1)) of the cluster included), so the
-    discretisation converges at second order on these grids too.
-    """
-    return ds.Grid.top_clustered(n_uniform, tail_cell(prm, T_top, n_uniform), 1.15 ** (160.0 / (n_uniform - 1)))
 
 
 def _stiff_guesses(prm, lnT_top, mismatch, smoothing):
@@ -351,6 +333,68 @@ def find_solutions(case, *, theta_deg=None, H_over_d=None, grid_points=None, sca
     return sorted(solutions, key=lambda s: -s.nu_mean)
 
 
+def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Solution:
+    """``sol`` (converged on n points) refined to 2n − 1 and 4n − 3 points, with m_T*, ṁ*, u*_slip
+    extrapolated from the two finest (numerics.richardson; docs/model.md §7).
+
+    The box scheme's error is c h² + O(h³) on every grid family of
+    :mod:`chutecli.numerics.grids` (observed order 2.00 ± 0.02 also for thick
+    blocks on thin shear layers, because the cell moments of max(0, x) keep
+    the error smooth as the lock point moves through the grid), so
+    q₄ + (q₄ − q₂)/3 removes the h² term.  Measured against Richardson from
+    2561 and 5121 points (itself checked against 1281/2561 to ≤ 2e-8), the
+    extrapolation from 321 and 641 is within 2.8e-6 in the 12 flows of
+    tests/test_accuracy.py, where the 161-point values were up to 1.9e-2 off.
+    The two refinements cost 3–4 Newton steps each from the interpolated
+    coarser state.  ``estimated_error`` is the difference of the
+    extrapolations from (n, 2n − 1) and (2n − 1, 4n − 3) over 2³ − 1: the
+    remaining error falls at order 3–4.5 in these flows, so this errs on the
+    high side.  Under the asymptotic surface all three grids are clustered on
+    the converged T*(1), one family.
+    """
+    prm = sol.parameters
+    n = int(grid_points or case.numerics.grid_points)
+    T_top = float(sol.T_star[-1])
+    x, grid = sol.state, ds.Grid(sol.Y)
+    levels, iterations = [], 0
+    for m in (n, *grids.refined_counts(n)):
+        target = grids.solve_grid(prm, m, T_top)
+        if target != grid:
+            result = DiscreteProblem(prm, target, options).solve(interpolate_state(x, grid, target, prm))
+            if not result.converged:
+                raise SolverError(
+                    f"the solve converged on {n} points but not on the refined grid of {target.n_points} "
+                    f"({result.message}, residual {result.residual_norm:.3e}); near a fold the finer grids "
+                    f"may have no state close by: set numerics.richardson = false for the {n}-point answer, "
+                    f"or change -n; {_describe(prm)}",
+                    residual_norm=result.residual_norm, iterations=result.iterations, parameters=prm)
+            x, grid, residual, iterations = result.x, target, result.residual_norm, result.iterations
+        else:
+            residual, iterations = sol.residual_norm, sol.iterations
+        levels.append(solution_from_state(x, grid, prm, case_name=sol.case_name, start=sol.start, converged=True,
+                                          residual_norm=residual, iterations=iterations, model=sol.model,
+                                          n_solutions_found=sol.n_solutions_found))
+    names = ("holdup", "flow_rate", "slip_velocity")
+    q = np.array([[getattr(level, k) for k in names] for level in levels])
+    extrapolated = grids.richardson(q[2], q[1])
+    previous = grids.richardson(q[1], q[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        order = np.log2(np.abs((q[0] - q[1]) / (q[1] - q[2])))
+        estimated = (previous - extrapolated) / 7.0 / extrapolated
+    finest = levels[-1]
+    info = {
+        **dict(zip(names, map(float, extrapolated))),
+        "on_profile_grid": dict(zip(names, map(float, q[2]))),
+        "grid_points": [level.grid_points for level in levels],
+        "observed_order": dict(zip(names, map(float, order))),
+        "estimated_error": dict(zip(names, map(float, estimated))),
+        "T_star_top": [float(level.T_star[-1]) for level in levels],
+    }
+    from dataclasses import replace
+
+    return replace(finest, richardson=info)
+
+
 def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
           initial: Solution | None = None, scan=None) -> Solution:
     """Solve one steady, fully developed chute flow (docs/model.md §4).
@@ -367,7 +411,7 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         fraction among those found by the surface-temperature scan.
         Default: ``case.numerics.start``.
     grid_points : int, optional
-        Override ``case.numerics.grid_points``.
+        Override ``case.numerics.grid_points`` (n).
     initial : Solution, optional
         Warm start from a converged neighbour (another depth or inclination);
         no scan is run and ``start`` is recorded as "warm".
@@ -375,6 +419,12 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     Returns
     -------
     Solution
+        With ``case.numerics.richardson`` (the default) and Newton, the
+        n-point solution refined to 2n − 1 and 4n − 3 points: m_T*, ṁ*,
+        u*_slip are Richardson-extrapolated from those two (within ~3e-6 of
+        the grid-converged values in tests/test_accuracy.py at n = 161, where
+        the n-point values are up to 2 % off), and the profiles are the
+        (4n − 3)-point grid's (``Solution.richardson`` says so).
 
     Raises
     ------
@@ -399,9 +449,10 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
                 f"{result.residual_norm:.3e} after {result.iterations} iterations"
                 f"{_stall_hint(result.residual_norm, case, problem.grid.n_points)}; {_describe(prm)}",
                 residual_norm=result.residual_norm, iterations=result.iterations, parameters=prm)
-        return solution_from_state(
+        warm = solution_from_state(
             result.x, problem.grid, prm, case_name=case.name, start="warm", converged=True,
             residual_norm=result.residual_norm, iterations=result.iterations, model=model_options(case))
+        return _richardson(case, warm, grid_points, problem.options) if case.numerics.richardson else warm
 
     scan_options = {**SCAN_DEFAULTS, **(scan or {})}
     if case.numerics.method == "picard":
@@ -427,4 +478,5 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         raise ValueError(f"start must be 'loose' or 'dense', got {start!r}")
     from dataclasses import replace
 
-    return replace(chosen, start=start, n_solutions_found=len(solutions))
+    chosen = replace(chosen, start=start, n_solutions_found=len(solutions))
+    return _richardson(case, chosen, grid_points, problem.options) if case.numerics.richardson else chosen

@@ -266,6 +266,11 @@ class Numerics:
         Initial-guess strategy, one of :data:`START_STRATEGIES`.
     method : str
         Solver, one of :data:`SOLVER_METHODS`.
+    richardson : bool
+        A solve (Newton) also converges on 2n − 1 and 4n − 3 points and
+        reports m_T*, ṁ*, u*_slip extrapolated from the two (Richardson,
+        second order); profiles are those of the 4n − 3 grid.  False: every
+        number is the n-point grid's own.  Traces (sweep) do not extrapolate.
     """
 
     grid_points: int = 161
@@ -274,6 +279,7 @@ class Numerics:
     lock_smoothing: float = 0.0
     start: str = "loose"
     method: str = "newton"
+    richardson: bool = True
 
 
 @dataclass(frozen=True)
@@ -859,6 +865,7 @@ _SECTIONS: dict[str, _Section] = {
             "lock_smoothing": _Key("number", 0.0, _interval(*LOCK_SMOOTHING_RANGE, lo_open=False, hi_open=False)),
             "start": _Key("string", "loose", _one_of(lambda: START_STRATEGIES)),
             "method": _Key("string", "newton", _one_of(lambda: SOLVER_METHODS)),
+            "richardson": _Key("bool", True),
         },
     ),
     "output": _Section(

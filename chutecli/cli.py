@@ -430,13 +430,13 @@ def _print_solution(case, sol, target: Path, wrote_plot: bool, accuracy=None):
         ("converged", f"yes, last relative change {sol.residual_norm:.1e} after {sol.iterations} Picard iterations"
          if case.numerics.method == "picard" else
          f"yes, residual {sol.residual_norm:.1e} in {sol.iterations} Newton steps",
-         f"N = {sol.grid_points}" + (" (the paper's rule: every change below 0.01 %)"
+         sol.grid_note + (" (the paper's rule: every change below 0.01 %)"
                                      if case.numerics.method == "picard" else "")),
     ]
     if accuracy is not None:
         if accuracy.available:
             value = ", ".join(f"{label} {_percent(accuracy.errors[q])}" for q, label in ERROR_LABELS.items())
-            meaning = f"Richardson, -n {accuracy.grid_points} against {accuracy.coarse_grid_points}"
+            meaning = accuracy.meaning
         else:
             value, meaning = "not available", accuracy.reason
         rows.append(("grid error (est.)", value, meaning))

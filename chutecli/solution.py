@@ -90,6 +90,17 @@ class Solution:
         Newton's outcome: max-norm of the scaled residual, steps taken.
     model : dict
         The model options (kinetic_pressure, f4, free_surface, …).
+    richardson : dict or None
+        Set by a default solve (``numerics.richardson = true``): m_T*, ṁ* and
+        u*_slip extrapolated from the two finest grids of the solve
+        (:func:`chutecli.api.solve`); ``holdup``, ``flow_rate`` and
+        ``slip_velocity`` return these values, while the profiles (and every
+        other derived number) are those of the finest grid, ``grid_points``.
+        Keys: ``holdup``, ``flow_rate``, ``slip_velocity`` (extrapolated),
+        ``on_profile_grid`` (the same three from the profiles),
+        ``grid_points`` (the point counts of the three grids: base, 2n − 1,
+        4n − 3), ``observed_order`` and ``estimated_error`` (per quantity).
+        None: every number is the profile grid's own.
     """
 
     case_name: str
@@ -109,6 +120,7 @@ class Solution:
     model: dict = field(default_factory=dict)
     n_solutions_found: int = 0
     state: np.ndarray | None = field(default=None, repr=False)
+    richardson: dict | None = field(default=None, repr=False)
 
     # --- headline numbers (docs/model.md §6) -----------------------------------
     def to_dataframe(self):
@@ -135,6 +147,8 @@ class Solution:
     def holdup(self) -> float:
         """m_T* = m_T/(ρp d) = A ∫₀¹ ν dY (trapezium rule), plus the tail above
         the matching height with the asymptotic free surface (exact, ν⁰ T∞*)."""
+        if self.richardson is not None:
+            return self.richardson["holdup"]
         tail = self.surface.tail_holdup(self.nu[-1], self.T_star[-1], self.parameters)
         return float(self.H_over_d * np.trapezoid(self.nu, self.Y) + tail)
 
@@ -142,6 +156,8 @@ class Solution:
     def flow_rate(self) -> float:
         """ṁ* = ṁ/(ρp d (g d)^½) = A^{3/2} (sinθ)^½ ∫ ν u* dY, over the layer and
         (asymptotic free surface) the exact integral of the tail (5.4)–(5.5)."""
+        if self.richardson is not None:
+            return self.richardson["flow_rate"]
         prm = self.parameters
         tail = self.surface.tail_flow_rate(self.nu[-1], self.T_star[-1], self.u_star[-1], prm)
         return float(self.H_over_d**1.5 * np.sqrt(prm.sin_theta) * np.trapezoid(self.nu * self.u_star, self.Y) + tail)
@@ -149,6 +165,8 @@ class Solution:
     @property
     def slip_velocity(self) -> float:
         """u*(0), the slip velocity at the base (3.13)."""
+        if self.richardson is not None:
+            return self.richardson["slip_velocity"]
         return float(self.u_star[0])
 
     @property
@@ -242,7 +260,17 @@ class Solution:
 
     @property
     def grid_points(self) -> int:
+        """Points of the profile grid (the finest grid of a Richardson solve)."""
         return int(self.Y.size)
+
+    @property
+    def grid_note(self) -> str:
+        """Which grid the numbers come from, e.g. for the "converged" row of ``chute solve``."""
+        if self.richardson is None:
+            return f"N = {self.grid_points}"
+        _, mid, fine = self.richardson["grid_points"]
+        return (f"profiles N = {fine}; m_T*, ṁ*, u*_slip Richardson-extrapolated "
+                f"from N = {mid} and {fine}")
 
     # --- above the matching height (asymptotic free surface, docs/model.md §4) ----
     @property

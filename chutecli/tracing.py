@@ -37,6 +37,7 @@ from .api import find_solutions_at_depths, model_options
 from .numerics import discretisation as ds
 from .numerics.continuation import Continuation, Event, Point
 from .numerics.family import ChuteFamily
+from .numerics.grids import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, trace_grid  # noqa: F401 (grid policy: numerics.grids)
 from .solution import solution_from_state
 
 #: Depths [H/d] at which the scan looks for seeds (clipped to the sweep range).
@@ -303,29 +304,6 @@ def _depths_to_add(found, curves, lo, hi, ratio=SEED_REFINE_RATIO):
     new = [float(np.sqrt(a * b)) for a, b in zip(depths[:-1], depths[1:])
            if b > a * ratio and (unexplained[a] or unexplained[b])]
     return [A for A in new if lo < A < hi and A not in found]
-
-
-#: First cell below the matching height on the (fixed) grid of an asymptotic
-#: trace: the tail's e-folding length T∞*/A falls to ~1e-12 for thick, cold
-#: blocks, and the grid of a trace cannot change along it.
-TRACE_TOP_CELL = 1e-12
-
-
-#: Growth ratio of the cells of the top cluster of a trace grid.
-TRACE_CLUSTER_RATIO = 1.15
-
-
-def trace_grid(case, n, cell_scale=1.0):
-    """The grid a trace uses: uniform, or clustered at the matching height.
-
-    ``cell_scale`` r > 1 gives the member of the same family whose every cell
-    is r times larger (the top cell r times, the growth ratio raised to r), as
-    :func:`chutecli.api.clustered_grid` does with n: the coarse grid of the
-    grid-error estimate of a traced state, with (n − 1)/r + 1 uniform points.
-    """
-    if case.model.free_surface == "asymptotic":
-        return ds.Grid.top_clustered(n, TRACE_TOP_CELL * cell_scale, TRACE_CLUSTER_RATIO**cell_scale)
-    return ds.Grid.uniform(n)
 
 
 def _on_trace_grid(seed, family: ChuteFamily, case):

@@ -1,9 +1,19 @@
-"""The Richardson estimate of the discretisation error (chutecli/analysis/accuracy.py).
+"""Accuracy of a solve: the default's extrapolated answer, and the grid-error estimate.
 
-The estimate from n = 161 and a grid of the same family with 81 points is
-checked against the true error of the n = 161 values, taken against n = 1281
-(whose own error is 64 times smaller for a second-order scheme, so ~1.6 % of
-the error measured here).
+1. The default solve (numerics.richardson = true, n = 161) reports m_T*, ṁ*,
+   u*_slip extrapolated from 321 and 641 points.  They are checked against the
+   truth: Richardson from 1281 and 2561 points of the same grid family,
+   computed here, after checking that 641/1281/2561 show order 2 (± 0.05).
+   In the session that made this the default, that truth agreed with
+   Richardson from 2561/5121 to ≤ 2e-8 in all twelve flows below, and the
+   default was within 2.8e-6 of it (the 161-point values: up to 1.9e-2).
+
+2. The Richardson estimate of the error of an n-point solve
+   (numerics.richardson = false; chutecli/analysis/accuracy.py) from n = 161
+   and a grid of the same family with 81 points is checked against the true
+   error of the n = 161 values, taken against n = 1281 (whose own error is 64
+   times smaller for a second-order scheme, so ~1.6 % of the error measured
+   here).
 """
 
 from __future__ import annotations
@@ -18,6 +28,8 @@ from chutecli.analysis.accuracy import QUANTITIES, grid_error
 from chutecli.analysis.accuracy import discretisation_error
 from chutecli.case import apply_overrides
 from chutecli.numerics import discretisation as ds
+from chutecli.numerics import grids
+from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from chutecli.numerics.family import ChuteFamily
 from chutecli.solution import solution_from_state
 from chutecli.tracing import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
@@ -36,9 +48,19 @@ POINTS = [
 ]
 
 
-def _case(base, theta, hd, overrides):
+#: numerics.richardson = false: the n-point solve whose error the estimate is about.
+PLAIN = "numerics.richardson=false"
+
+
+def _case(base, theta, hd, overrides, richardson=False):
     case = chutecli.load_case(CASES / f"jnj1990-{base}.toml").with_flow(theta_deg=theta, H_over_d=hd)
-    return apply_overrides(case, overrides) if overrides else case
+    return apply_overrides(case, list(overrides) + ([] if richardson else [PLAIN]))
+
+
+@pytest.fixture
+def smooth_case(smooth_case):
+    """The smooth case, solved on its n points alone (these tests are about the n-point estimate)."""
+    return apply_overrides(smooth_case, [PLAIN])
 
 
 def _true_errors(sol, ref):
@@ -215,3 +237,100 @@ def test_the_coarse_trace_grid_is_of_the_same_family(smooth_case):
     assert hf[i - 1] / hf[i] == pytest.approx(TRACE_CLUSTER_RATIO, rel=1e-8)
     assert hc[j - 1] / hc[j] == pytest.approx(TRACE_CLUSTER_RATIO**2, rel=1e-8)
     assert np.array_equal(trace_grid(smooth_case, 81, 2.0).Y, ds.Grid.uniform(81).Y)
+
+
+# ---------------------------------------------------------------------------
+# the default solve: m_T*, ṁ*, u*_slip extrapolated, within 1e-5 of the truth
+# ---------------------------------------------------------------------------
+
+#: The six flows of issue 15 (loose solutions), beyond POINTS.
+ISSUE_15 = [("smooth", 16.0, 5.0, []), ("smooth", 16.0, 10.0, []), ("rough", 19.0, 5.0, []),
+            ("rough", 19.0, 20.0, [])]  # smooth 16° H/d 20 and rough 19° H/d 10 are in POINTS
+TRUTH_GRIDS = (641, 1281, 2561)
+NAMES = ("holdup", "flow_rate", "slip_velocity")
+
+
+def _truth(sol):
+    """Richardson from 1281 and 2561 points on the family of ``sol``'s grid (clustered on its T*(1)
+    under the asymptotic surface), after an order check on 641/1281/2561."""
+    prm = sol.parameters
+    x, grid = sol.state, ds.Grid(sol.Y)
+    values = []
+    for n in TRUTH_GRIDS:
+        target = grids.solve_grid(prm, n, float(sol.T_star[-1]))
+        if target != grid:
+            result = DiscreteProblem(prm, target, NewtonOptions()).solve(interpolate_state(x, grid, target, prm))
+            assert result.converged, (n, result.message)
+            x, grid = result.x, target
+        s = solution_from_state(x, grid, prm, case_name="", start="", converged=True, residual_norm=0.0,
+                                iterations=0)
+        values.append(np.array([getattr(s, k) for k in NAMES]))
+    q641, q1281, q2561 = values
+    order = np.log2(np.abs((q641 - q1281) / (q1281 - q2561)))
+    assert np.all(np.abs(order - 2.0) < 0.05), order  # asymptotic range: the extrapolation is valid
+    return grids.richardson(q2561, q1281)
+
+
+def _check_default(point):
+    case = _case(*point, richardson=True)
+    sol = chutecli.solve(case)
+    # uniform 161/321/641, or those uniform parts with the top cluster (asymptotic surface)
+    assert sol.grid_points == sol.richardson["grid_points"][-1]
+    assert point[3] or sol.richardson["grid_points"] == [161, 321, 641]
+    truth = _truth(sol)
+    got = np.array([getattr(sol, k) for k in NAMES])
+    err = np.abs(got / truth - 1.0)
+    assert np.all(err < 1e-5), dict(zip(NAMES, err))
+    # the carried estimate is an upper estimate, not wildly so (measured 1.1-20x the true error, where that
+    # is above 1e-9: below, the truth's own error ~1e-9 dominates the comparison)
+    est = np.abs([sol.richardson["estimated_error"][k] for k in NAMES])
+    big = err > 1e-8
+    assert np.all(est[big] > 0.9 * err[big]), (est, err)
+    assert np.all(est < 1e-4)
+    return err
+
+
+def test_the_default_solve_is_within_1e_5_of_the_truth():
+    """Fast check on one flow: smooth 16°, H/d 20 (the built-in default case)."""
+    _check_default(("smooth", 16.0, 20.0, []))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", POINTS + ISSUE_15,
+                         ids=[f"{b}-{t:g}deg-hd{h:g}{'-asymptotic' if o else ''}" for b, t, h, o in POINTS + ISSUE_15])
+def test_every_default_solve_is_within_1e_5_of_the_truth(point):
+    """Thick blocks (smooth 16° H/d 60: the 161-point ṁ* is 1.9 % off), the asymptotic surface's
+    clustered grids, and the flows of issue 15."""
+    _check_default(point)
+
+
+def test_the_profiles_are_the_finest_grid_and_say_so():
+    """Profiles of a default solve are the 641-point solution's; the three extrapolated numbers
+    are distinguishable from that grid's own, which are recorded next to them."""
+    case = _case("smooth", 16.0, 20.0, [], richardson=True)
+    sol = chutecli.solve(case)
+    plain = replace(sol, richardson=None)
+    assert sol.richardson["on_profile_grid"] == {k: getattr(plain, k) for k in NAMES}
+    assert sol.flow_rate != plain.flow_rate
+    assert "641" in sol.grid_note and "Richardson" in sol.grid_note
+    est = discretisation_error(case, sol)
+    assert est.extrapolated and (est.grid_points, est.coarse_grid_points) == (641, 321)
+    assert "extrapolated" in est.meaning
+
+
+def test_richardson_false_is_the_n_point_solve():
+    case = _case("smooth", 16.0, 20.0, [])
+    sol = chutecli.solve(case)
+    assert sol.richardson is None and sol.grid_points == 161
+    default = chutecli.solve(_case("smooth", 16.0, 20.0, [], richardson=True))
+    # the 641-point solution refined from it: its own ṁ* is 16 times closer to the extrapolation
+    assert abs(default.richardson["on_profile_grid"]["flow_rate"] - default.flow_rate) == pytest.approx(
+        abs(sol.flow_rate - default.flow_rate) / 16, rel=0.05)
+
+
+def test_a_warm_start_is_extrapolated_too():
+    case = _case("smooth", 16.0, 20.0, [], richardson=True)
+    cold = chutecli.solve(case)
+    warm = chutecli.solve(case, initial=cold)
+    assert warm.start == "warm" and warm.richardson is not None
+    assert warm.flow_rate == pytest.approx(cold.flow_rate, rel=1e-9)

@@ -3,7 +3,7 @@
 The box scheme is second order (docs/model.md §7; observed order 2.00 ± 0.02 in
 ``tests/test_convergence.py``), on uniform grids and on the clustered grids
 of the asymptotic surface alike (every cell shrinks in proportion to
-1/(n − 1), :func:`chutecli.api.clustered_grid`).  A quantity computed with n
+1/(n − 1), :func:`chutecli.numerics.grids.clustered_grid`).  A quantity computed with n
 and with n_c points of the same grid family, q_n and q_c, gives the error of
 q_n as
 
@@ -27,7 +27,8 @@ import numpy as np
 
 from ..numerics import discretisation as ds
 from ..numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
-from ..api import _problem, clustered_grid
+from ..api import _problem
+from ..numerics.grids import clustered_grid, trace_grid
 from ..solution import Solution, solution_from_state
 
 #: The quantities whose error is estimated: summary.json name → value of a Solution.
@@ -57,6 +58,18 @@ class GridErrorEstimate:
     coarse_grid_points: int
     errors: dict
     reason: str = ""
+    #: The solution's m_T*, ṁ*, u*_slip are Richardson-extrapolated (numerics.richardson): their
+    #: errors are those of the extrapolated values; T*(1) is the profile grid's own.
+    extrapolated: bool = False
+
+    @property
+    def meaning(self) -> str:
+        """One line: what was compared with what."""
+        if self.extrapolated:
+            return (f"m_T*, ṁ*, u*_slip: extrapolated from -n {self.coarse_grid_points} and {self.grid_points}, "
+                    f"error from the extrapolation one grid coarser; T*(1): -n {self.grid_points} against "
+                    f"{self.coarse_grid_points}")
+        return f"Richardson, -n {self.grid_points} against {self.coarse_grid_points}"
 
     @property
     def available(self) -> bool:
@@ -72,8 +85,15 @@ class GridErrorEstimate:
                **{q: self.errors.get(q) for q in QUANTITIES}}
         if self.reason:
             out["reason"] = self.reason
-        out["meaning"] = ("estimated relative error (q_n - q_converged)/q_n, Richardson from the same flow "
-                          "on a grid of the same family with about half the points (second order)")
+        if self.extrapolated:
+            out["meaning"] = ("estimated relative error (q - q_converged)/q: for m_T_star, mdot_star, u_slip_star "
+                              "(Richardson-extrapolated from grid_points and coarse_grid_points) the difference of "
+                              "the extrapolations from (base, coarse) and (coarse, fine) grids over 7 (errs on the "
+                              "high side); for T_star_top (the profile grid's own value) Richardson against "
+                              "coarse_grid_points (second order)")
+        else:
+            out["meaning"] = ("estimated relative error (q_n - q_converged)/q_n, Richardson from the same flow "
+                              "on a grid of the same family with about half the points (second order)")
         return out
 
 
@@ -120,6 +140,18 @@ def grid_error(sol: Solution, coarse: ds.Grid, ratio: float, grid_points: int,
     return GridErrorEstimate(int(grid_points), n_c, errors)
 
 
+def extrapolation_error(sol: Solution) -> GridErrorEstimate:
+    """The error estimate a Richardson solve (:func:`chutecli.api.solve`) carries in ``sol.richardson``:
+    no further solve is needed."""
+    info = sol.richardson
+    _, mid, fine = info["grid_points"]
+    errors = {"m_T_star": info["estimated_error"]["holdup"], "mdot_star": info["estimated_error"]["flow_rate"],
+              "u_slip_star": info["estimated_error"]["slip_velocity"]}
+    _, t_mid, t_fine = info["T_star_top"]
+    errors["T_star_top"] = float((t_mid - t_fine) / (2.0**ORDER - 1.0) / t_fine)
+    return GridErrorEstimate(int(fine), int(mid), errors, extrapolated=True)
+
+
 #: Why a `method = "picard"` solution has no grid-error estimate.
 NOT_FOR_PICARD = "not estimated for method picard"
 
@@ -139,6 +171,8 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     does not discretise; too few points; no coarse solution) it says why.
     """
     n = int(grid_points or case.numerics.grid_points)
+    if sol.richardson is not None and not traced:
+        return extrapolation_error(sol)
     if case.numerics.method == "picard" and not traced:  # traced states are Newton's, whatever the method
         return unavailable(n, NOT_FOR_PICARD)
     n_c = (n + 1) // 2
@@ -147,8 +181,6 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     prm = sol.parameters
     ratio = (n - 1) / (n_c - 1)
     if traced:
-        from ..tracing import trace_grid
-
         coarse = trace_grid(case, n_c, ratio)
     elif prm.free_surface == "asymptotic":
         coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)

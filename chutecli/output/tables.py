@@ -82,6 +82,13 @@ def summary_dict(sol: Solution, case, grid_error=None) -> dict:
     """
     head = sol.headline()
     extra = {} if grid_error is None else {"discretisation_error_estimate": grid_error.as_dict()}
+    if sol.richardson is not None:
+        extra["richardson"] = {
+            **sol.richardson,
+            "meaning": ("m_T_star, mdot_star and u_slip_star above are Richardson-extrapolated (second order) from "
+                        "the two finest of grid_points; profile.csv and every other number are the profile grid's "
+                        "(the last of grid_points); on_profile_grid gives the three on that grid"),
+        }
     return {
         "case": case.name,
         "theta_deg": sol.theta_deg,
