@@ -350,10 +350,16 @@ def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Sol
     extrapolations from (n, 2n − 1) and (2n − 1, 4n − 3) over 2³ − 1: the
     remaining error falls at order 3–4.5 in these flows, so this errs on the
     high side.  Under the asymptotic surface all three grids are clustered on
-    the converged T*(1), one family.
+    the converged T*(1), one family.  Above n = 5001 (4n − 3 > 20001, where the
+    residual's round-off floor nears the tolerance) ``sol`` is returned as it is
+    (``richardson`` None: its numbers say N = n).
     """
+    from .case import GRID_POINTS_RANGE
+
     prm = sol.parameters
     n = int(grid_points or case.numerics.grid_points)
+    if grids.refined_counts(n)[1] > GRID_POINTS_RANGE[1]:
+        return sol  # the finest grid would pass the residual's round-off floor: the n-point answer, as such
     T_top = float(sol.T_star[-1])
     x, grid = sol.state, ds.Grid(sol.Y)
     levels, iterations = [], 0

@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 import chutecli
+from chutecli.case import apply_overrides
 from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, listing, plain  # noqa: F401
 
 
@@ -97,20 +98,23 @@ def test_default_run_writes_the_three_files_into_chute_out(default_run):
 
 
 def test_default_run_reports_its_grid_error(default_run, default_summary):
-    """summary.json and the table carry the Richardson estimate (analysis/accuracy.py, tested
-    against n = 1281 in test_accuracy.py); at 0.2 % in ṁ* there is no warning."""
+    """summary.json and the table carry the error estimate of the extrapolated m_T*, ṁ*, u*_slip
+    (numerics.richardson, the default: from 321 and 641 points; tested against the truth in
+    test_accuracy.py); ṁ* is ~1e-8 off (0.2 % on 161 points alone), no warning."""
     est = default_summary["discretisation_error_estimate"]
-    assert est["grid_points"] == 161 and est["coarse_grid_points"] == 81
-    assert 0.001 < est["mdot_star"] < 0.004
+    assert est["grid_points"] == 641 and est["coarse_grid_points"] == 321
+    assert abs(est["mdot_star"]) < 1e-6
+    assert default_summary["richardson"]["grid_points"] == [161, 321, 641]
     assert set(est) >= {"m_T_star", "mdot_star", "u_slip_star", "T_star_top", "meaning"} and "reason" not in est
     assert "grid error (est.)" in plain(default_run[0].stdout)
     assert "warning" not in plain(default_run[0].stderr)
 
 
 def test_a_large_grid_error_is_a_warning(tmp_path):
-    """Thick block on a thin shear layer: ṁ* ~2 % off at n = 161 (README); the run says to refine.
-    (The worst quantity here is T*(1), 2.9 %.)"""
-    result = invoke(["solve", SMOOTH, "--hd", "60", "--no-plot", "--out", tmp_path / "o"])
+    """Thick block on a thin shear layer: ṁ* ~2 % off at n = 161 alone (README; numerics.richardson
+    = false); the run says to refine.  (The worst quantity here is T*(1), 2.9 %.)"""
+    result = invoke(["solve", SMOOTH, "--hd", "60", "--no-plot", "--out", tmp_path / "o",
+                     "--set", "numerics.richardson=false"])
     assert result.exit_code == 0, result.stderr
     lines = " ".join(err_lines(result))
     assert "estimated discretisation error of T*(1) is +2.9 % with -n 161" in lines
@@ -123,7 +127,7 @@ def test_an_unavailable_grid_error_says_why(tmp_path):
     """Near a fold (dense start just below H/d ≈ 10 at n = 41) the coarse grid has no solution:
     a warning with the reason, "not available" in the table, the reason in summary.json."""
     result = invoke(["solve", SMOOTH, "--hd", "9.98", "--start", "dense", "-n", "41", "--no-plot",
-                     "--out", tmp_path / "o"])
+                     "--out", tmp_path / "o", "--set", "numerics.richardson=false"])
     assert result.exit_code == 0, result.stderr
     assert "could not estimate the discretisation error" in " ".join(err_lines(result))
     assert "not available" in plain(result.stdout)
@@ -137,11 +141,12 @@ def test_profiles_report_each_grid_error(tmp_path):
     from chutecli.analysis.accuracy import discretisation_error
     from chutecli.cli import GRID_ERROR_WARN
 
-    result = invoke(["profiles", SMOOTH, "--hd", "5,60", "--out", tmp_path / "o"])
+    result = invoke(["profiles", SMOOTH, "--hd", "5,60", "--out", tmp_path / "o",
+                     "--set", "numerics.richardson=false"])  # the 161-point answers, whose error is large
     assert result.exit_code == 0, result.stderr
     sols = summary_of(tmp_path / "o")["solutions"]
     assert [s["H_over_d"] for s in sols] == [5.0, 60.0]
-    case = chutecli.load_case(SMOOTH).with_flow(H_over_d=60.0)
+    case = apply_overrides(chutecli.load_case(SMOOTH).with_flow(H_over_d=60.0), ["numerics.richardson=false"])
     expected = discretisation_error(case, chutecli.solve(case)).errors
     est = sols[1]["discretisation_error_estimate"]
     assert (est["grid_points"], est["coarse_grid_points"]) == (161, 81)
@@ -164,7 +169,9 @@ def test_default_profile_csv(default_profile, default_summary):
     df = default_profile
     missing = [c for c in PROFILE_REQUIRED if c not in df.columns]
     assert not missing, f"profile.csv lacks {missing}"
-    assert len(df) == default_summary["grid_points"] == 161  # the case's numerics.grid_points
+    # the profile grid: the finest of the case's numerics.grid_points = 161 refined twice (numerics.richardson)
+    assert len(df) == default_summary["grid_points"] == 641
+    assert default_summary["richardson"]["grid_points"] == [161, 321, 641]
     assert not df[PROFILE_REQUIRED].isna().any().any()
     assert ((df["nu"] > 0) & (df["nu"] < 0.65)).all()
     assert set(df["locked"].unique()) <= {0, 1}
@@ -191,11 +198,16 @@ def test_default_summary_json(default_summary, default_profile):
     A, theta = s["H_over_d"], math.radians(s["theta_deg"])
     m_T = A * np.trapezoid(nu, Y)
     mdot = A**1.5 * math.sqrt(math.sin(theta)) * np.trapezoid(nu * u, Y)
-    assert s["m_T_star"] == pytest.approx(m_T, rel=1e-9)
-    assert s["mdot_star"] == pytest.approx(mdot, rel=1e-9)
+    # the headline m_T*, ṁ*, u*_slip are extrapolated; the profile grid's own are recorded next to them
+    own = s["richardson"]["on_profile_grid"]
+    assert own["holdup"] == pytest.approx(m_T, rel=1e-9)
+    assert own["flow_rate"] == pytest.approx(mdot, rel=1e-9)
+    assert own["slip_velocity"] == pytest.approx(u[0], rel=1e-9)
+    for key, name in (("m_T_star", "holdup"), ("mdot_star", "flow_rate"), ("u_slip_star", "slip_velocity")):
+        assert s[key] == s["richardson"][name]
+        assert s[key] == pytest.approx(own[name], rel=2e-4) and s[key] != own[name]  # 641 points: ~1e-4 off
     assert s["nu_mean"] == pytest.approx(np.trapezoid(nu, Y), rel=1e-9)
     assert s["nu_top"] == pytest.approx(nu[-1], rel=1e-9)
-    assert s["u_slip_star"] == pytest.approx(u[0], rel=1e-9)
     assert 0.0 <= s["locked_fraction"] <= 1.0
     if s["locked_fraction"] > 0:
         assert df["locked"].sum() > 0
@@ -232,10 +244,11 @@ def test_rough_case_with_theta_and_depth_options(tmp_path):
     s = summary_of(out)
     assert s["case"] == "jnj1990-rough"
     assert s["theta_deg"] == 19.0 and s["H_over_d"] == 10.0
-    assert s["grid_points"] == 41 and s["converged"] is True
+    assert s["grid_points"] == 161 and s["converged"] is True  # -n 41, refined to 81 and 161
     df = pd.read_csv(out / "profile.csv")
-    assert len(df) == 41
-    assert s["m_T_star"] == pytest.approx(10.0 * np.trapezoid(df["nu"], df["Y"]), rel=1e-9)
+    assert len(df) == 161
+    assert s["richardson"]["on_profile_grid"]["holdup"] == pytest.approx(10.0 * np.trapezoid(df["nu"], df["Y"]),
+                                                                        rel=1e-9)
     assert [p.name for p in tmp_path.iterdir()] == ["rough"]
 
 

@@ -19,6 +19,12 @@ from chutecli.numerics.newton import NEWTON_DEFAULTS, newton
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
 from kernel_support import kernels, needs_numba
 
+
+@pytest.fixture
+def smooth_case(smooth_case):
+    """Plain n-point solves (numerics.richardson = false): these tests use the state on the grid asked for."""
+    return apply_overrides(smooth_case, ["numerics.richardson=false"])
+
 pytestmark = needs_numba
 
 

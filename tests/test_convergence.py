@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import chutecli
+from chutecli.case import apply_overrides
 from chutecli.numerics import shooting
 
 GRIDS = (41, 81, 161, 321)
@@ -20,6 +21,8 @@ EXPECTED_ORDER = 2.0
 
 
 def refinement(case, theta, hd, grids, start="loose"):
+    """Plain n-point solves (numerics.richardson = false): the order of the box scheme itself."""
+    case = apply_overrides(case, ["numerics.richardson=false"])
     sols = [chutecli.solve(case, theta_deg=theta, H_over_d=hd, start=start, grid_points=grids[0])]
     for n in grids[1:]:
         sols.append(chutecli.solve(case, theta_deg=theta, H_over_d=hd, grid_points=n, initial=sols[-1]))

@@ -20,7 +20,7 @@ def perturbed_state(sol, seed=0, scale=1e-2):
 @pytest.mark.parametrize("overrides, smoothing", [([], 0.0), (["model.f4=true"], 0.0),
                                                   (["model.kinetic_pressure=false"], 1e-3)])
 def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, overrides, smoothing):
-    case = apply_overrides(smooth_case, overrides) if overrides else smooth_case
+    case = apply_overrides(smooth_case, list(overrides) + ["numerics.richardson=false"])
     sol = chutecli.solve(case, grid_points=21)
     prm = case.flow_parameters()
     problem = DiscreteProblem(prm, ds.Grid.uniform(21), NewtonOptions(lock_smoothing=smoothing))
@@ -44,7 +44,7 @@ def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, ov
 
 
 def test_newton_converges_quadratically(rough_case):
-    sol = chutecli.solve(rough_case, grid_points=161)
+    sol = chutecli.solve(apply_overrides(rough_case, ["numerics.richardson=false"]), grid_points=161)
     prm = rough_case.flow_parameters()
     # tol 1e-12: ten times the residual's round-off floor here (1.1-1.2e-13), so that when the
     # iteration stops does not depend on the round-off of the starting state

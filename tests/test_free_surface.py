@@ -29,7 +29,8 @@ ASYMPTOTIC = ["model.free_surface=asymptotic"]
 
 @pytest.fixture(scope="module")
 def asym(smooth_case):
-    return apply_overrides(smooth_case, ASYMPTOTIC)
+    """Plain n-point solves (numerics.richardson = false): these tests study the grids themselves."""
+    return apply_overrides(smooth_case, ASYMPTOTIC + ["numerics.richardson=false"])
 
 
 @pytest.mark.parametrize("extra, key", [(["model.kinetic_pressure=false"], "kinetic_pressure"),

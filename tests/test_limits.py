@@ -17,7 +17,7 @@ def test_fully_locked_layer_slides_as_a_rigid_block(smooth_case):
     assert sol.regime == "sliding block"
     assert sol.locked_fraction == pytest.approx(1.0)
     assert sol.slip_velocity > 0.05
-    assert np.max(np.abs(sol.u_star - sol.slip_velocity)) < 1e-12 * sol.slip_velocity
+    assert np.max(np.abs(sol.u_star - sol.u_star[0])) < 1e-12 * sol.u_star[0]  # the profile is flat
     assert np.all(sol.collisional_shear_stress == 0.0)
     # ṁ* of a block: A^{3/2} (sinθ)^½ u_slip ∫ν = (A sinθ)^½ u_slip m_T*
     prm = sol.parameters
@@ -65,7 +65,8 @@ def test_lock_treatment_does_not_change_the_answer(smooth_case):
     """The exact cell-averaged kink (default) and the rounded kink
     (lock_smoothing = ε) converge to the same solution: at fixed N the rounded
     result converges as ε → 0, and what remains is a difference between two
-    second-order schemes, which falls 4× when h halves."""
+    second-order schemes, which falls 4× when h halves (plain n-point solves)."""
+    smooth_case = apply_overrides(smooth_case, ["numerics.richardson=false"])
     gaps = []
     for n in (161, 321):
         exact = chutecli.solve(smooth_case, grid_points=n)
@@ -106,7 +107,9 @@ def test_model_variants_converge_and_differ(smooth_case, overrides):
 
 
 def test_several_solutions_at_one_depth_are_distinct_and_ordered(rough_case):
-    """Rough 19°, H/d = 10: a dense block, an intermediate and a loose flow."""
+    """Rough 19°, H/d = 10: a dense block, an intermediate and a loose flow (n-point solves, as
+    find_solutions returns them)."""
+    rough_case = apply_overrides(rough_case, ["numerics.richardson=false"])
     sols = chutecli.find_solutions(rough_case, theta_deg=19.0, H_over_d=10.0, grid_points=81)
     assert len(sols) == 3
     means = [s.nu_mean for s in sols]

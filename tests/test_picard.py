@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import chutecli
+from chutecli.case import apply_overrides
 from chutecli.model import constitutive as c
 from chutecli.model import equations as eq
 from chutecli.numerics import discretisation as ds
@@ -63,7 +64,8 @@ def runs():
     """Newton at N = 41, 81, 161 and Picard (tol 1e-4 and 1e-10) for each case."""
     out = {}
     for name, (path, theta, hd) in CASES.items():
-        case = chutecli.load_case(path)
+        # plain n-point Newton solves (numerics.richardson = false): the two schemes on the same grid
+        case = apply_overrides(chutecli.load_case(path), ["numerics.richardson=false"])
         n81 = chutecli.solve(case, theta_deg=theta, H_over_d=hd, grid_points=81, start="loose")
         # Warm starts keep the same solution branch on the other grids.
         n41 = chutecli.solve(case, theta_deg=theta, H_over_d=hd, grid_points=41, initial=n81)

@@ -79,7 +79,7 @@ def test_sweep_result_plots(swept):
 def test_solution_as_a_dataframe_and_a_figure():
     sol = chutecli.solve(chutecli.default_case(), grid_points=41)
     frame = sol.to_dataframe()
-    assert len(frame) == 41 and frame["y_over_d"].iloc[-1] == pytest.approx(20.0)
+    assert len(frame) == 161 and frame["y_over_d"].iloc[-1] == pytest.approx(20.0)
     assert len(sol.plot().axes) == 3
 
 
