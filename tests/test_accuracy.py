@@ -315,7 +315,7 @@ def test_the_profiles_are_the_finest_grid_and_say_so():
     assert "641" in sol.grid_note and "Richardson" in sol.grid_note
     est = discretisation_error(case, sol)
     assert est.extrapolated and (est.grid_points, est.coarse_grid_points) == (641, 321)
-    assert "extrapolated" in est.meaning
+    assert "extrapolation" in est.meaning
 
 
 def test_richardson_false_is_the_n_point_solve():

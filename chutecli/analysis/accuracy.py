@@ -66,8 +66,8 @@ class GridErrorEstimate:
     def meaning(self) -> str:
         """One line: what was compared with what."""
         if self.extrapolated:
-            return (f"m_T*, ṁ*, u*_slip: extrapolated from -n {self.coarse_grid_points} and {self.grid_points}, "
-                    f"error from the extrapolation one grid coarser; T*(1): -n {self.grid_points} against "
+            return (f"m_T*, ṁ*, u*_slip: their extrapolation from N = {self.coarse_grid_points} and "
+                    f"{self.grid_points} against the one a grid coarser; T*(1): N = {self.grid_points} against "
                     f"{self.coarse_grid_points}")
         return f"Richardson, -n {self.grid_points} against {self.coarse_grid_points}"
 
