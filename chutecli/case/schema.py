@@ -185,6 +185,11 @@ class Numerics:
         Initial-guess strategy, one of :data:`START_STRATEGIES`.
     method : str
         Solver, one of :data:`SOLVER_METHODS`.
+    richardson : bool
+        A solve (Newton) also converges on 2n − 1 and 4n − 3 points and
+        reports m_T*, ṁ*, u*_slip extrapolated from the two (Richardson,
+        second order); profiles are those of the 4n − 3 grid.  False: every
+        number is the n-point grid's own.  Traces (sweep) do not extrapolate.
     """
 
     grid_points: int = 161
@@ -193,6 +198,7 @@ class Numerics:
     lock_smoothing: float = 0.0
     start: str = "loose"
     method: str = "newton"
+    richardson: bool = True
 
 
 @dataclass(frozen=True)

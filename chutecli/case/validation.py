@@ -374,6 +374,7 @@ _SECTIONS: dict[str, _Section] = {
             "lock_smoothing": _Key("number", 0.0, _interval(*LOCK_SMOOTHING_RANGE, lo_open=False, hi_open=False)),
             "start": _Key("string", "loose", _one_of(lambda: schema.START_STRATEGIES)),
             "method": _Key("string", "newton", _one_of(lambda: schema.SOLVER_METHODS)),
+            "richardson": _Key("bool", True),
         },
     ),
     "output": _Section(
