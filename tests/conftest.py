@@ -53,6 +53,31 @@ def rough_case():
     return load_case(CASES / "jnj1990-rough.toml")
 
 
+@pytest.fixture(params=["numpy", "compiled"])
+def backend(request):
+    """The test runs twice: on the numpy path and on the compiled kernels (skipped without numba).
+
+    Switches the kernels off or on for the test (so solvers and residuals take that path) and
+    gives the pointwise physics of that backend as ``backend.c`` and ``backend.eq``
+    (tests/kernel_support.py: the compiled functions are the model's own, compiled by
+    chutecli/numerics/compiled/physics.py, run one value at a time).
+    """
+    from kernel_support import Backend, BackendProxy, kernels
+
+    from chutecli.numerics import compiled
+
+    if request.param == "compiled" and not compiled.HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    b = Backend(request.param)
+    old = BackendProxy.current["backend"]
+    BackendProxy.current["backend"] = b
+    try:
+        with kernels(request.param == "compiled"):
+            yield b
+    finally:
+        BackendProxy.current["backend"] = old
+
+
 @pytest.fixture(autouse=True)
 def _quiet_numpy_overflow():
     # The surface-temperature scan deliberately shoots through states that

@@ -1,9 +1,10 @@
-"""The compiled kernels against the numpy reference they mirror.
+"""The compiled assembly kernels against the numpy assembly.
 
-Every kernel (numba) must reproduce the numpy path to round-off: the scalar
-constitutive functions, the box residual, its analytic Jacobian and ∂F/∂ ln A
-(against the complex-step Jacobian of the numpy residual, an independent
-evaluation), the banded LU (against LAPACK through scipy), and whole solves.
+The pointwise physics has one text, run on both backends by the tests of
+tests/test_backends.py (the ``backend`` fixture); here the assembly: the box
+residual, its analytic Jacobian and ∂F/∂ ln A (against the complex-step
+Jacobian of the numpy residual, an independent evaluation), the banded LU
+(against LAPACK through scipy), and whole solves.
 """
 
 from __future__ import annotations
@@ -14,65 +15,12 @@ from scipy.linalg import solve_banded
 
 import chutecli
 from chutecli.case import apply_overrides
-from chutecli.model import constitutive as c
-from chutecli.model import equations as eq
 from chutecli.numerics import banded, compiled
 from chutecli.numerics import discretisation as ds
 from chutecli.numerics.steady import interpolate_state
 from kernel_support import kernels, needs_numba
 
 pytestmark = needs_numba
-
-
-NU = np.concatenate([np.geomspace(1e-6, 0.3, 25), np.linspace(0.3, 0.649, 40)])
-
-
-@pytest.mark.parametrize("overrides", [[], ["model.kinetic_pressure=false"], ["model.f4=true"]])
-def test_scalar_constitutive_functions_match_numpy(smooth_case, overrides):
-    from chutecli.numerics.compiled import scalar as s
-
-    case = apply_overrides(smooth_case, overrides) if overrides else smooth_case
-    prm = case.flow_parameters()
-    P = s.pack(prm)
-    nu = NU[NU < prm.nu0]
-    g0 = c.radial_distribution(nu, prm.nu0)
-    ref = {
-        "g0": g0,
-        "dg0": c.radial_distribution_derivative(nu, prm.nu0),
-        "f1": eq.pressure(nu, prm),
-        "df1": eq.pressure_derivative(nu, prm),
-        "f2": c.viscosity_function(nu, prm.eta, prm.nu0, prm.alpha),
-        "f3": c.conductivity_function(nu, prm.eta, prm.nu0),
-        "f4": c.density_gradient_conductivity_function(nu, prm.eta, prm.nu0),
-        "f5": c.dissipation_function(nu, prm.eta, prm.nu0),
-        "Nf": eq.friction(nu, prm),
-        "dNf": eq.friction_derivative(nu, prm),
-    }
-    got = {k: np.empty_like(nu) for k in ref}
-    for i, v in enumerate(nu):
-        g = s.radial_distribution(v, P[s.NU0])
-        got["g0"][i] = g
-        got["dg0"][i] = s.radial_distribution_derivative(v, P[s.NU0])
-        got["f1"][i] = s.pressure(v, g, P)
-        got["df1"][i] = s.pressure_derivative(v, P)
-        got["f2"][i] = s.viscosity(v, g, P)
-        got["f3"][i] = s.conductivity(v, g, P)
-        got["f4"][i] = s.density_gradient_conductivity(v, P)
-        got["f5"][i] = s.dissipation(v, g, P)
-        nf = s.friction(v, P)
-        got["Nf"][i] = nf
-        got["dNf"][i] = s.friction_derivative(v, nf, P)
-    # The kernels take (ν/ν0)^⅓ by pow, numpy by cbrt: one ulp apart, and
-    # g0 = 1/(1 − (ν/ν0)^⅓) amplifies that by ~g0 (≈ 2000 at ν = 0.649).
-    for k in ref:
-        np.testing.assert_allclose(got[k], ref[k], rtol=2e-16 * np.max(ref["g0"]) * 10, atol=0, err_msg=k)
-    # the complex step through the scalar functions gives their ν-derivative
-    h = 1e-30
-    dg0 = np.array([s.radial_distribution(complex(v, h), P[s.NU0]).imag / h for v in nu])
-    np.testing.assert_allclose(dg0, ref["dg0"], rtol=1e-12)
-    on = nu > prm.nu_min
-    dnf = np.array([s.friction(complex(v, h), P).imag / h for v in nu[on]])
-    np.testing.assert_allclose(dnf, ref["dNf"][on], rtol=1e-12)
 
 
 def _states(case, theta, H, n):
@@ -206,32 +154,24 @@ def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rou
     np.testing.assert_allclose(np.array(b.at(Y)), np.array(a.at(Y)), rtol=1e-12, atol=1e-14)
 
 
-def test_kernels_carry_the_digest_of_the_scalar_functions_they_inline():
-    """numba keys its cache on the kernel's own file: box.py and scan.py must change when scalar.py does."""
-    import hashlib
+def test_every_compiled_function_is_stamped_with_the_digest_of_its_sources():
+    """numba keys its cache on each function's own file, but a cached kernel has its callees (the
+    model's functions, compiled by compiled/physics.py) compiled into it.  compiled.jit stamps every
+    cache entry with the digest of all the source files compiled code comes from, so an edit of any
+    of them makes the whole cache stale: each compiled function must come from one of those files."""
     from pathlib import Path
 
-    from chutecli.numerics.compiled import box, scan
+    from chutecli.numerics.compiled import band, box, newton, physics, scan  # noqa: F401  (all of them)
 
-    digest = hashlib.sha256((Path(compiled.__file__).parent / "scalar.py").read_bytes()).hexdigest()
-    for mod in (box, scan):
-        assert mod.SCALAR_SOURCE_SHA256 == digest, (
-            f"scalar.py changed: set SCALAR_SOURCE_SHA256 = \"{digest}\" in {Path(mod.__file__).name}")
+    files = {p.resolve() for p in compiled.source_files()}
+    assert len(compiled.dispatchers) > 30
+    for d in compiled.dispatchers:
+        assert Path(d.py_func.__code__.co_filename).resolve() in files, d.py_func.__qualname__
+        assert d._cache._cache_file._source_stamp == ("chutecli", compiled.sources_digest())
+    # the model's own functions are compiled, not copies of them
+    from chutecli.model import equations
 
-
-def test_the_newton_kernel_carries_the_digest_of_the_kernels_it_calls():
-    """newton_box is cached with box, band and scalar compiled in; numba would not notice
-    an edit of those files, so newton.py carries their digest (see the test above)."""
-    import hashlib
-    from pathlib import Path
-
-    from chutecli.numerics.compiled import newton
-
-    h = hashlib.sha256()
-    for name in ("band.py", "box.py", "scalar.py"):
-        h.update((Path(compiled.__file__).parent / name).read_bytes())
-    assert newton.CALLEE_SOURCES_SHA256 == h.hexdigest(), (
-        f"band.py, box.py or scalar.py changed: set CALLEE_SOURCES_SHA256 = \"{h.hexdigest()}\" in newton.py")
+    assert physics.eq.slip_velocity.py_func.__code__ is equations.slip_velocity.__code__
 
 
 def test_kernel_refuses_a_state_that_does_not_fit_the_grid(smooth_case):

@@ -18,6 +18,9 @@ u_sl S_c = φ′ ρp T^½ u_sl² f3 f7, S_c = φ′ ρp T^½ u_sl f2 f8).
 
 The only derivative needed, d(ν² g0)/dν in λ, is taken by complex step of the
 test's own ν² g0, not by an analytic formula.
+
+Every test runs on both backends (the ``backend`` fixture): the numpy functions
+on arrays, and the same functions compiled by numba, as the kernels call them.
 """
 
 from __future__ import annotations
@@ -26,40 +29,46 @@ import math
 
 import numpy as np
 import pytest
+from kernel_support import BackendProxy
 from numpy.testing import assert_allclose
-
-from chutecli.model import constitutive as c
-from chutecli.model import equations as eq
-
 from reference_theory import (  # noqa: E402  (tests/ is on sys.path under pytest)
-    D_CM,
-    RHO_P,
-    G,
     ALPHA,
-    NU0,
-    NU_MIN,
+    BASES,
+    CS_STEP,
+    D_CM,
+    E_P,
+    ETAS,
     FR,
     N_EXP,
-    P_EXP,
-    E_P,
-    BASES,
-    SIN_PHI,
+    NU0,
+    NU_MIN,
     NUS,
-    ETAS,
-    CS_STEP,
+    P_EXP,
+    RHO_P,
+    SIN_PHI,
+    G,
+    Scales,
     eta_of,
     g0_ref,
-    p_c_ref,
-    mu_ref,
+    gamma_diss_ref,
     kappa_ref,
     lambda_ref,
-    gamma_diss_ref,
-    wall_shear_ref,
-    wall_dissipation_ref,
-    n_f_ref,
-    Scales,
     make_prm,
+    mu_ref,
+    n_f_ref,
+    p_c_ref,
+    wall_dissipation_ref,
+    wall_shear_ref,
 )
+
+c = BackendProxy("c")    # chutecli.model.constitutive on the backend under test
+eq = BackendProxy("eq")  # chutecli.model.equations on the backend under test
+
+
+@pytest.fixture(autouse=True)
+def _on_each_backend(backend):
+    return backend
+
 
 # ---------------------------------------------------------------------------
 # 0. The dimensionless groups themselves (3.9)–(3.10)

@@ -1,4 +1,4 @@
-"""Grid convergence of the banded Newton solver, and agreement with shooting.
+"""Grid convergence of the banded Newton solver (on both backends), and agreement with shooting.
 
 The box scheme (chutecli/numerics/discretisation.py) is second order, with
 the locking kink integrated exactly per cell.  Each study converges one
@@ -53,7 +53,7 @@ def report(label, grids, sols):
         ("rough", 19.0, 10.0, "loose"),   # the loose, collisional one of three solutions
     ],
 )
-def test_second_order_grid_convergence(which, theta, hd, start, smooth_case, rough_case):
+def test_second_order_grid_convergence(which, theta, hd, start, smooth_case, rough_case, backend):
     case = smooth_case if which == "smooth" else rough_case
     sols = refinement(case, theta, hd, GRIDS, start)
     # Same solution on every grid: ln T*(1) converges, it does not jump.

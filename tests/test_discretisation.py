@@ -1,4 +1,9 @@
-"""The discrete system: Jacobian, banded structure, Newton's convergence rate."""
+"""The discrete system: Jacobian, banded structure, Newton's convergence rate, on both backends.
+
+With ``backend`` = "compiled" the residual and its analytic Jacobian come from the box kernel
+and the Newton loop is the compiled one; with "numpy", the numpy residual, its complex-step
+Jacobian and the Python loop.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +24,7 @@ def perturbed_state(sol, seed=0, scale=1e-2):
 
 @pytest.mark.parametrize("overrides, smoothing", [([], 0.0), (["model.f4=true"], 0.0),
                                                   (["model.kinetic_pressure=false"], 1e-3)])
-def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, overrides, smoothing):
+def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, overrides, smoothing, backend):
     case = apply_overrides(smooth_case, overrides) if overrides else smooth_case
     sol = chutecli.solve(case, grid_points=21)
     prm = case.flow_parameters()
@@ -43,7 +48,7 @@ def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, ov
     assert np.all(i - j <= lower) and np.all(j - i <= upper)
 
 
-def test_newton_converges_quadratically(rough_case):
+def test_newton_converges_quadratically(rough_case, backend):
     sol = chutecli.solve(rough_case, grid_points=161)
     prm = rough_case.flow_parameters()
     # tol 1e-12: ten times the residual's round-off floor here (1.1-1.2e-13), so that when the

@@ -6,6 +6,14 @@ as corrected in docs/model.md §3.  They accept real or complex numpy arrays: th
 solver differentiates the residual by the complex-step method, so nothing here
 may branch on the imaginary part (comparisons use ``.real``).
 
+One text, two backends: the functions are plain arithmetic plus the few
+operations of :mod:`chutecli.model.ops`, and
+:mod:`chutecli.numerics.compiled.physics` compiles these same functions with
+numba for scalars (the compiled kernels call them; no second copy exists).
+Keep them that way: no ``np.where``, ``np.iscomplexobj`` or other array-only
+calls here, only ``ops``, ``np.sqrt``/``np.exp``/``np.log`` and arithmetic, and
+pass every optional argument when one of them calls another.
+
 The dimensional quantities they stand for (docs/model.md §3, paper (2.12)–(2.18)):
 
 ======================  ===================================  =======================
@@ -35,15 +43,10 @@ from __future__ import annotations
 
 import numpy as np
 
-SQRT_PI = np.sqrt(np.pi)
-SQRT_3 = np.sqrt(3.0)
+from . import ops
 
-
-def _cbrt(x):
-    """Cube root that works for real and complex arrays (principal branch)."""
-    if np.iscomplexobj(x):
-        return np.power(x, 1.0 / 3.0)
-    return np.cbrt(x)
+SQRT_PI = float(np.sqrt(np.pi))
+SQRT_3 = float(np.sqrt(3.0))
 
 
 def radial_distribution(nu, nu0):
@@ -60,13 +63,14 @@ def radial_distribution(nu, nu0):
     -----
     Paper (2.16): g0(ν) = 1 / (1 − (ν/ν0)^⅓).  Diverges at ν = ν0.
     """
-    return 1.0 / (1.0 - _cbrt(nu / nu0))
+    return 1.0 / (1.0 - ops.cbrt(nu / nu0))
 
 
-def radial_distribution_derivative(nu, nu0):
+def radial_distribution_derivative(nu, nu0, g0=None):
     """dg0/dν [dimensionless], from (2.16): g0² (ν/ν0)^(−2/3) / (3 ν0)."""
-    g0 = radial_distribution(nu, nu0)
-    r = _cbrt(nu / nu0)
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
+    r = ops.cbrt(nu / nu0)
     return g0 * g0 / (3.0 * nu0 * r * r)
 
 
@@ -90,7 +94,8 @@ def pressure_function(nu, eta, nu0, kinetic_pressure=True, g0=None):
     -----
     Table 1 of [1]; docs/model.md §3.
     """
-    g0 = radial_distribution(nu, nu0) if g0 is None else g0
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
     collisional = 4.0 * eta * nu * nu * g0
     if kinetic_pressure:
         return nu + collisional
@@ -109,7 +114,8 @@ def viscosity_function(nu, eta, nu0, alpha, g0=None):
     text shows 8/8); docs/model.md §3.  ``alpha`` is the anisotropy constant α.
     ``g0`` may be passed when already computed (it is the costly part).
     """
-    g0 = radial_distribution(nu, nu0) if g0 is None else g0
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
     bracket = (1.0 + 1.6 * eta * nu * g0) * (1.0 + 1.6 * eta * (3.0 * eta - 2.0) * nu * g0)
     bracket = bracket / (eta * (2.0 - eta) * g0) + 768.0 * eta * nu * nu * g0 / (25.0 * np.pi)
     return (2.0 + alpha) / 3.0 * (5.0 * SQRT_PI / 96.0) * bracket
@@ -129,13 +135,14 @@ def conductivity_function(nu, eta, nu0, g0=None):
     -----
     Table 1 of [1]; docs/model.md §3.
     """
-    g0 = radial_distribution(nu, nu0) if g0 is None else g0
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
     bracket = (1.0 / g0 + 2.4 * eta * nu) * (1.0 + 2.4 * eta * eta * (4.0 * eta - 3.0) * nu * g0)
     bracket = bracket + 64.0 * (41.0 - 33.0 * eta) * eta * eta * nu * nu * g0 / (25.0 * np.pi)
     return _conductivity_prefactor(eta) * bracket
 
 
-def density_gradient_conductivity_function(nu, eta, nu0):
+def density_gradient_conductivity_function(nu, eta, nu0, g0=None, dg0=None):
     """f4: flux of pseudo-thermal energy driven by ∇ν, λ = ρp d T^{3/2} f4(ν).
 
     f4 = 25√π/(16η(41−33η)) [1/(ν g0) + (12/5)η] (12/5)η(2η−1)(η−1) d(ν² g0)/dν
@@ -147,8 +154,10 @@ def density_gradient_conductivity_function(nu, eta, nu0):
     -----
     Table 1 of [1]; docs/model.md §3.  The paper sets f4 = 0 in most computations.
     """
-    g0 = radial_distribution(nu, nu0)
-    dg0 = radial_distribution_derivative(nu, nu0)
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
+    if dg0 is None:
+        dg0 = radial_distribution_derivative(nu, nu0, g0)
     d_nu2g0 = 2.0 * nu * g0 + nu * nu * dg0
     return (
         _conductivity_prefactor(eta)
@@ -163,7 +172,8 @@ def dissipation_function(nu, eta, nu0, g0=None):
 
     f5 = (48/√π) η (1−η) ν² g0.  Table 1 of [1].
     """
-    g0 = radial_distribution(nu, nu0) if g0 is None else g0
+    if g0 is None:
+        g0 = radial_distribution(nu, nu0)
     return 48.0 / SQRT_PI * eta * (1.0 - eta) * nu * nu * g0
 
 
@@ -206,9 +216,12 @@ def frictional_normal_stress(nu, fr, nu_min, nu0, n, p):
         Exponents of (2.18).
     """
     excess = nu - nu_min
-    on = excess.real > 0.0 if np.iscomplexobj(excess) else excess > 0.0
-    safe = np.where(on, excess, 1.0)
-    return np.where(on, fr * safe**p / (nu0 - nu) ** n, 0.0 * nu)
+    on = ops.positive(excess)
+    # Off the frictional range both powers are taken of 1 (cheap, and harmless
+    # to a complex step), because ops.where evaluates both of its branches.
+    safe = ops.where(on, excess, 1.0)
+    gap = ops.where(on, nu0 - nu, 1.0)
+    return ops.where(on, fr * ops.power(safe, p) / ops.power(gap, n), 0.0 * nu)
 
 
 # Low-density limits used by the asymptotic free surface (docs/model.md §4).

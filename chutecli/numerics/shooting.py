@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import constitutive as c
 from ..model import equations as eq
 from ..model.parameters import FlowParameters
 from . import compiled
@@ -32,35 +31,12 @@ LN_T_TOP_RANGE = (-60.0, 12.0)
 
 
 def _derivatives(y, prm: FlowParameters, smoothing=0.0):
-    """dy/dY for y = (z, lnT, G, u) stacked along axis 0.
+    """dy/dY for y = (z, lnT, G, u) stacked along axis 0 (:func:`~chutecli.model.equations.profile_derivatives`).
 
     ``prm.A`` may be an array with one depth per trajectory (a batch of
-    scans at several depths).  Each constitutive function is evaluated once.
+    scans at several depths).
     """
-    z, lnT, G = y[0], y[1], y[2]
-    nu = eq.volume_fraction_from_logit(z, prm.nu0)
-    T = np.exp(lnT)
-    dnu_dz = nu * (1.0 - nu / prm.nu0)
-    f1 = eq.pressure(nu, prm)
-    f1T = f1 * T
-    nf = eq.friction(nu, prm)
-    excess = nu - prm.nu_min
-    dnf = nf * (prm.p / np.where(excess > 0.0, excess, 1.0) + prm.n / (prm.nu0 - nu))
-    dstress_dnu = eq.pressure_derivative(nu, prm) * T + dnf
-    f3 = c.conductivity_function(nu, prm.eta, prm.nu0)
-    Sigma = f1T + nf
-    tau_c = eq.smooth_positive_part(Sigma - nf * prm.friction_ratio, f1T, smoothing)
-    A = prm.A
-    if prm.include_f4:
-        f4 = c.density_gradient_conductivity_function(nu, prm.eta, prm.nu0)
-    else:
-        f4 = 0.0
-    det = dnu_dz * (dstress_dnu * f3 - f1T * f4)
-    dz = (-A * nu * f3 - f1T * G) / det
-    dlnT = (dstress_dnu * dnu_dz * G + f4 * dnu_dz * A * nu) / det
-    dG = eq.scaled_energy_source_from_shear(tau_c * tau_c, nu, T, prm) - 1.5 * G * dlnT
-    du = eq.velocity_gradient_from_shear(tau_c, nu, T, prm)
-    return np.stack([dz, dlnT, dG, du])
+    return np.stack(eq.profile_derivatives(y[0], y[1], y[2], prm, smoothing))
 
 
 def surface_state(lnT_top, prm: FlowParameters):
@@ -504,13 +480,13 @@ def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=
         # the same right-hand side, compiled (LSODA calls it thousands of times, one state at a time)
         from .compiled.scan import shooting_parameters, shooting_rhs
 
-        a, P = shooting_parameters(prm)
+        P = shooting_parameters(prm)
 
         def rhs(Y, y):
             calls[0] += 1
             if calls[0] > max_evaluations:
                 raise _Abandoned
-            return shooting_rhs(y, a, P, smoothing)
+            return shooting_rhs(y, P, smoothing)
     else:
         def rhs(Y, y):
             calls[0] += 1

@@ -1,30 +1,32 @@
-"""Compiled (numba) kernels for the hot loops, with the numpy code as reference.
+"""Compiled (numba) assembly kernels for the hot loops; the physics they evaluate is the model's own.
 
-The physics lives in :mod:`chutecli.model` as vectorised numpy functions; that
-code is the reference and is always available.  This package mirrors the parts
-that dominate the run time — the RK4 surface scan (:mod:`.scan`) and the box
-residual with its analytic banded Jacobian (:mod:`.box`) — as scalar loops
-compiled by numba, because at the grid sizes of the paper (N = 81–321) the
-numpy versions spend most of their time in per-call overhead, not arithmetic.
-
-The whole damped Newton iteration on the box equations is compiled too
-(:mod:`.newton`, the loop of :mod:`chutecli.numerics.newton` step for step,
-for the force-balance free surface), because at N = 81 the Python loop cost
-as much as the arithmetic it drives.
+The pointwise physics (table 1, the slip law (3.13), the base flux (3.5),
+the cell moments of the locking kink, the shooting ODE, the ν(1) equation)
+is written once, in :mod:`chutecli.model`, in plain arithmetic plus the few
+operations of :mod:`chutecli.model.ops`; :mod:`.physics` compiles those very
+functions with numba (against :mod:`.ops`, the numba twin of model.ops).
+This package adds only the loops that dominate the run time, because at the
+grid sizes of the paper (N = 81–321) the numpy versions spend most of their
+time in per-call overhead, not arithmetic: the RK4 surface scan
+(:mod:`.scan`), the box residual with its analytic banded Jacobian
+(:mod:`.box`), the banded LU (:mod:`.band`) and the whole damped Newton
+iteration on the box equations (:mod:`.newton`, the loop of
+:mod:`chutecli.numerics.newton` step for step, for the force-balance free
+surface; at N = 81 the Python loop cost as much as the arithmetic it drives).
 
 The scan kernel covers every option of the numpy scan.  The box kernel covers
 every model option and free-surface condition with the exact locking kink;
 ``lock_smoothing > 0``, complex or batched inputs fall back to numpy
-automatically.  The tests check kernel
-against numpy to round-off (``tests/test_compiled.py``,
-``tests/test_compiled_scan.py``); the banded LU of :mod:`.band` against LAPACK.
+automatically.  The physics tests run on both backends (the ``backend``
+fixture of tests/conftest.py); tests/test_compiled*.py check the assembly
+against the numpy assembly, and :mod:`.band` against LAPACK.
 
-Compiled code is cached on disk (``__pycache__``, numba's ``cache=True``): the
-first run on a machine compiles for a few seconds, later processes load it in
-~0.3 s.  numba keys each cache on the source file of the kernel only, and the
-kernels inline ``scalar.py``: ``box.py`` and ``scan.py`` therefore carry the
-digest of ``scalar.py`` (``SCALAR_SOURCE_SHA256``), which a test checks, so that
-editing ``scalar.py`` changes them too and no stale compiled code is loaded.
+Compiled code is cached on disk (numba's ``cache=True``): the first run on a
+machine compiles for ~30 s, later processes load it in ~1 s.  numba keys each
+cache on the source file of the function only, while a kernel has its callees
+compiled into it: :func:`jit` therefore stamps every cache entry with one
+digest of all the sources (:func:`source_files`), so that editing any of them
+makes the whole cache stale (no hand-kept digests).
 
 The RK4 scan uses one thread per core (numba's thread pool, with the
 threading layer numba chooses); ``CHUTECLI_SCAN_THREADS=1`` or
@@ -62,7 +64,7 @@ def enabled() -> bool:
     if _state["on"] and not _state["checked"]:
         _state["checked"] = True
         try:
-            from . import band, box, scalar, scan  # noqa: F401  (decorating compiles nothing yet)
+            from . import band, box, newton, physics, scan  # noqa: F401  (decorating compiles nothing yet)
         except (ImportError, RuntimeError, OSError) as exc:
             import warnings
 
@@ -111,16 +113,7 @@ def set_enabled(on: bool) -> bool:
     return old
 
 
-def jit(fn=None, **kw):
-    """numba.njit with the package's settings: cached on disk, IEEE arithmetic
-    (no fastmath, so results match numpy to round-off) and numpy's error model
-    (x/0 gives inf or nan, as in the numpy path, instead of raising)."""
-    import numba
-
-    opts = {"cache": True, "error_model": "numpy", **kw}
-    if fn is None:
-        return lambda f: numba.njit(**opts)(f)
-    return numba.njit(**opts)(fn)
+from ._jit import dispatchers, jit, source_files, sources_digest  # noqa: F401  (the package's API)
 
 
 def _threads_from_environment():

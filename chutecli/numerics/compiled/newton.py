@@ -22,19 +22,12 @@ import math
 
 import numpy as np
 
-from . import jit
+from ._jit import jit
 from .band import factor as band_factor
 from .band import solve as band_solve
 from .box import UPPER, box
 
 LOWER = UPPER
-
-#: numba keys its on-disk cache on this file alone, but the cached newton_box
-#: has the box, band and scalar kernels compiled into it: this digest of those
-#: three files (band.py, box.py, scalar.py, in that order; checked by
-#: tests/test_compiled.py) makes this file change, and so the cache go stale,
-#: whenever one of them does.
-CALLEE_SOURCES_SHA256 = "2816b86c4ca4b038dd0bd218c01e8849b439579f912b1f53e5e08d983da65c7e"
 
 # Outcomes of newton_box (the wrapper turns them into NewtonResult messages).
 CONVERGED = 0
@@ -156,7 +149,7 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     """
     from ..newton import NewtonResult
     from . import box as box_module
-    from . import scalar
+    from .physics import params
 
     x0 = np.ascontiguousarray(x0, dtype=float)
     box_module._check_size(x0, grid)
@@ -170,7 +163,7 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     history = np.empty(int(maxiter) + 1)
     try:
         outcome, iterations, norm, n_hist, info = newton_box(
-            x0, grid.h, grid.cell_weight, scalar.pack(prm), float(tol), int(maxiter), limits,
+            x0, grid.h, grid.cell_weight, params(prm), float(tol), int(maxiter), limits,
             float(min_damping), x, history)
     except ZeroDivisionError:
         return None

@@ -2,8 +2,10 @@
 
 :func:`rk4_scan` integrates y = (z, ln T*, G, u*_rel) for M trajectories from
 Y = heights[0] down the given heights with the arithmetic of the numpy code
-(:func:`chutecli.numerics.shooting._derivatives`, RK4 stages and update in the
-same order, no fastmath), so the two agree to the last bit or to round-off.
+(the right-hand side is the model's own
+:func:`chutecli.model.equations.profile_derivatives`, compiled by
+:mod:`.physics`; RK4 stages and update in the same order, no fastmath), so
+the two agree to the last bit or to round-off.
 A trajectory that leaves the physical range (a non-finite component,
 |z| > 50 or |ln T*| > 300 after a step) is NaN from that step on, as in numpy.
 
@@ -25,13 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from . import jit
-from . import scalar as s
-
-#: Scalar functions are inlined into the kernels, and numba keys its on-disk cache
-#: on this file alone: this digest of scalar.py (checked by tests/test_compiled.py)
-#: makes this file change, and so the cache go stale, whenever scalar.py does.
-SCALAR_SOURCE_SHA256 = "d1c4085dcc59bf9934ff0f5a927b777a30ba8a113a1486c4bcde235dd65bfd17"
+from ._jit import jit
+from .physics import eq, params, with_depth
 
 #: Limits of the "bad" rule (kept equal to the numpy code in shooting.scan).
 Z_MAX = 50.0
@@ -39,43 +36,9 @@ LNT_MAX = 300.0
 
 
 @jit(inline="always")
-def depth_constants(a, P):
-    """(A², √(A B), B²): the per-trajectory factors of :func:`derivatives`, computed once."""
-    B = P[s.B]
-    return a * a, np.sqrt(a * B), B * B
-
-
-@jit
-def derivatives(z, lnT, G, a, P, smoothing, consts):
-    """dy/dY at one state, depth a = A; the scalar form of ``shooting._derivatives``.
-
-    ``consts`` = :func:`depth_constants` (a, P): the same products the numpy
-    code forms, taken once per trajectory instead of at every stage.
-    """
-    nu0 = P[s.NU0]
-    nu = s.volume_fraction_from_logit(z, nu0)
-    T = np.exp(lnT)
-    dnu_dz = nu * (1.0 - nu / nu0)
-    g0, dg0 = s.radial_distribution_real(nu, nu0)
-    f1T = s.pressure(nu, g0, P) * T
-    nf = s.friction_real(nu, P)
-    dstress = s.pressure_derivative_g(nu, g0, dg0, P) * T + s.friction_derivative(nu, nf, P)
-    f3 = s.conductivity(nu, g0, P)
-    sigma = f1T + nf
-    tau_c = s.positive_part(sigma - nf * P[s.FRATIO], f1T, smoothing)
-    if P[s.WITH_F4] != 0.0:
-        f4 = s.density_gradient_conductivity_g(nu, g0, dg0, P)
-    else:
-        f4 = 0.0
-    det = dnu_dz * (dstress * f3 - f1T * f4)
-    dz = (-a * nu * f3 - f1T * G) / det
-    dlnT = (dstress * dnu_dz * G + f4 * dnu_dz * a * nu) / det
-    f2 = s.viscosity(nu, g0, P)
-    f5 = s.dissipation(nu, g0, P)
-    a2, sab, b2 = consts
-    dG = (a2 * f5 - a2 * b2 * (tau_c * tau_c) / (f2 * T * T)) - 1.5 * G * dlnT
-    du = sab * tau_c / (f2 * np.sqrt(T))
-    return dz, dlnT, dG, du
+def derivatives(z, lnT, G, P, smoothing):
+    """dy/dY at one state: :func:`chutecli.model.equations.profile_derivatives`, compiled."""
+    return eq.profile_derivatives(z, lnT, G, P, smoothing)
 
 
 @jit(inline="always")
@@ -84,8 +47,7 @@ def _trajectory(m, y0, A, heights, P, smoothing, paths, out):
     K = heights.shape[0] - 1
     keep = paths.shape[0] > 0
     nan = np.nan
-    a = A[m]
-    consts = depth_constants(a, P)
+    Pm = with_depth(P, A[m])
     z, lnT, G, u = y0[0, m], y0[1, m], y0[2, m], y0[3, m]
     if keep:
         paths[0, 0, m] = z
@@ -95,10 +57,10 @@ def _trajectory(m, y0, A, heights, P, smoothing, paths, out):
     for j in range(K):
         h = heights[j + 1] - heights[j]
         hh = 0.5 * h
-        k1z, k1t, k1g, k1u = derivatives(z, lnT, G, a, P, smoothing, consts)
-        k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, a, P, smoothing, consts)
-        k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, a, P, smoothing, consts)
-        k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, a, P, smoothing, consts)
+        k1z, k1t, k1g, k1u = derivatives(z, lnT, G, Pm, smoothing)
+        k2z, k2t, k2g, k2u = derivatives(z + hh * k1z, lnT + hh * k1t, G + hh * k1g, Pm, smoothing)
+        k3z, k3t, k3g, k3u = derivatives(z + hh * k2z, lnT + hh * k2t, G + hh * k2g, Pm, smoothing)
+        k4z, k4t, k4g, k4u = derivatives(z + h * k3z, lnT + h * k3t, G + h * k3g, Pm, smoothing)
         h6 = h / 6.0
         z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
         lnT = lnT + h6 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
@@ -133,7 +95,7 @@ def rk4_scan(y0, A, heights, P, smoothing, paths):
         Depth A = H/d of each trajectory.
     heights : float64 (K+1,)
         Heights Y of the steps (step j is heights[j+1] − heights[j]).
-    P : float64 vector from :func:`scalar.pack` (its A entry is not used).
+    P : :class:`.physics.Params` (its A is not used: each trajectory has its own).
     smoothing : float
         Lock smoothing ε ≥ 0.
     paths : float64 (K+1, 4, M), or (0, 4, M) for none
@@ -248,14 +210,14 @@ def integrate(y0, prm, heights, smoothing=0.0, return_paths=False):
 
 
 @jit
-def shooting_rhs(y, a, P, smoothing):
+def shooting_rhs(y, P, smoothing):
     """The right-hand side of ``shooting.shoot``: (dz, d lnT, dG, du_rel, ν, ν u_rel) at one state.
 
     The first four are :func:`derivatives`; the last two integrate the holdup
     and flow-rate quadratures along with the profile.
     """
-    dz, dlnT, dG, du = derivatives(y[0], y[1], y[2], a, P, smoothing, depth_constants(a, P))
-    nu = s.volume_fraction_from_logit(y[0], P[s.NU0])
+    dz, dlnT, dG, du = derivatives(y[0], y[1], y[2], P, smoothing)
+    nu = eq.volume_fraction_from_logit(y[0], P.nu0)
     out = np.empty(6)
     out[0] = dz
     out[1] = dlnT
@@ -267,28 +229,13 @@ def shooting_rhs(y, a, P, smoothing):
 
 
 def shooting_parameters(prm):
-    """(a, P) for :func:`shooting_rhs` from a FlowParameters with a scalar depth."""
-    return float(prm.A), depthless_parameters(prm)
+    """The :class:`.physics.Params` for :func:`shooting_rhs`, from a FlowParameters with a scalar depth."""
+    return params(prm)
 
 
 def depthless_parameters(prm):
-    """The parameter vector with A unused (A only enters the kernels as an argument), writable."""
-    return np.array(s.pack(prm.at_depth(0.0)))
-
-
-@jit(inline="always")
-def _surface_equation(z, T, P):
-    """(f, df/dz) of ``equations.surface_volume_fraction``, the same operations in the same order."""
-    nu0 = P[s.NU0]
-    nu = s.volume_fraction_from_logit(z, nu0)
-    g0, dg0 = s.radial_distribution_real(nu, nu0)
-    nf = s.friction_real(nu, P)
-    stress = s.pressure(nu, g0, P) * T + nf
-    r = np.cbrt(nu / nu0)
-    f = np.log(stress) - np.log(SURFACE_LAYER * r * r)
-    dnu = nu * (1.0 - nu / nu0)
-    dstress = s.pressure_derivative_g(nu, g0, dg0, P) * T + s.friction_derivative(nu, nf, P)
-    return f, dstress * dnu / stress - (2.0 / 3.0) * (1.0 - nu / nu0)
+    """The parameters with A unused (A enters the scan per trajectory, :func:`rk4_scan`)."""
+    return params(prm.at_depth(0.0))
 
 
 @jit
@@ -296,11 +243,12 @@ def surface_volume_fractions(T_top, P):
     """ν(1) for each T*(1) under the force-balance surface: ``equations.surface_volume_fraction``.
 
     The non-zero root of f1(ν) T* + N_f*(ν) = (π/6)(ν/ν0)^{2/3}, (3.11) with
-    (3.7), by the same safeguarded Newton iteration in z = logit ν, each
-    value stopping at its own first converged step, as the vectorised numpy
-    code does (so the two agree to the last bit): for the scan's 145 values
-    that is ~1500 steps instead of the ~8000 of running all of them until
-    the slowest has converged.
+    (3.7): the model's :func:`~chutecli.model.equations.surface_equation` and
+    :func:`~chutecli.model.equations.bracketed_newton_step`, each value
+    stopping at its own first converged step as in the vectorised numpy code
+    (so the two agree to the last bit): for the scan's 145 values that is
+    ~1500 steps instead of the ~8000 of running all of them until the slowest
+    has converged.
     """
     M = T_top.size
     out = np.empty(M)
@@ -309,20 +257,9 @@ def surface_volume_fractions(T_top, P):
         hi = 30.0
         z = 0.0
         for _ in range(80):
-            f, df = _surface_equation(z, T_top[m], P)
-            if f < 0.0:
-                lo = z
-            if f >= 0.0:
-                hi = z
-            zn = z - f / df
-            if not np.isfinite(zn) or zn <= lo or zn >= hi:
-                zn = 0.5 * (lo + hi)
-            converged = abs(zn - z) < 1e-13 * (1.0 + abs(z))
-            z = zn
+            f, df = eq.surface_equation(z, T_top[m], P)
+            z, lo, hi, converged = eq.bracketed_newton_step(z, f, df, lo, hi)
             if converged:
                 break
-        out[m] = s.volume_fraction_from_logit(z, P[s.NU0])
+        out[m] = eq.volume_fraction_from_logit(z, P.nu0)
     return out
-
-
-SURFACE_LAYER = np.pi / 6.0
