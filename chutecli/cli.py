@@ -1188,6 +1188,9 @@ def _transient_into(case, th, length, feed, entry, initial, duration, cells, eve
 
 def main(argv: Optional[list[str]] = None):
     """Console-script entry point."""
+    from .numerics.compiled import compile_in_background_when_cold
+
+    compile_in_background_when_cold()  # a first run answers on the numpy path while the kernels compile
     app(args=argv)
 
 

@@ -60,6 +60,13 @@ def enabled() -> bool:
     numba).  If that fails — a numba that does not match the installed numpy,
     no writable place for its cache — the kernels are switched off with a
     warning and everything runs on the numpy path.
+
+    A first run (numba's cache does not hold today's kernels, :func:`ready`)
+    compiles them for ~30 s on the first kernel call, unless
+    ``CHUTECLI_FIRST_RUN=background`` (what the ``chute`` command sets,
+    :func:`compile_in_background_when_cold`): then this process runs on the
+    numpy path (the same answer to round-off) and a detached process
+    (:mod:`.warm`) fills the cache for the next one.
     """
     if _state["on"] and not _state["checked"]:
         _state["checked"] = True
@@ -71,7 +78,66 @@ def enabled() -> bool:
             warnings.warn(f"chutecli: compiled kernels unavailable ({type(exc).__name__}: {exc}); "
                           "using the numpy path", RuntimeWarning, stacklevel=2)
             _state["on"] = False
+            return False
+        if _first_run() == "background" and ready_mark() is not None and not ready():
+            _start_warm_process()
+            _state["on"] = False
     return _state["on"]
+
+
+def _first_run() -> str:
+    return os.environ.get("CHUTECLI_FIRST_RUN", "compile").strip().lower()
+
+
+def compile_in_background_when_cold() -> None:
+    """Make a first run answer on the numpy path while a detached process compiles (see :func:`enabled`).
+
+    Through the environment, so that worker processes do the same.  An
+    explicit ``CHUTECLI_FIRST_RUN=compile`` is kept.
+    """
+    os.environ.setdefault("CHUTECLI_FIRST_RUN", "background")
+
+
+def ready_mark():
+    """The file whose presence says numba's cache holds today's kernels (None: numba caches nothing here).
+
+    Beside the cache of the box kernel (where numba's cache locator put it:
+    ``NUMBA_CACHE_DIR``, the package's ``__pycache__`` or the user's cache
+    folder), named after :func:`sources_digest` and the numba version; written
+    by :mod:`.warm` after it compiled everything.
+    """
+    import numba
+
+    from . import box
+
+    folder = getattr(box.box._cache, "cache_path", None)
+    if folder is None:
+        return None
+    return os.path.join(folder, f"chutecli-kernels-{sources_digest()[:16]}-numba{numba.__version__}.ready")
+
+
+def ready() -> bool:
+    """Whether the kernels are compiled into numba's disk cache (by :mod:`.warm`), so loading them takes ~1 s."""
+    mark = ready_mark()
+    return mark is not None and os.path.exists(mark)
+
+
+def _start_warm_process() -> None:
+    """Start :mod:`.warm` detached (own session, no terminal, output discarded); it outlives this process."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[3])  # the folder holding this chutecli package
+    env = {**os.environ, "CHUTECLI_FIRST_RUN": "compile",
+           "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}
+    env.pop("CHUTECLI_KERNELS", None)
+    try:
+        subprocess.Popen([sys.executable, "-m", "chutecli.numerics.compiled.warm"], env=env, cwd=root,
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True, close_fds=True)
+    except OSError:
+        pass  # the next run tries again; this one is on the numpy path either way
 
 
 def wanted() -> bool:
@@ -89,8 +155,12 @@ def cached() -> bool:
     Looks for numba's index files (``*.nbi``) beside the sources and in
     ``NUMBA_CACHE_DIR``; it cannot see a cache numba keeps elsewhere (for a
     read-only install), and then says False.  Used only to word a status
-    line, never to decide anything.
+    line, never to decide anything.  Also True when a cold cache would be
+    compiled in the background (``CHUTECLI_FIRST_RUN=background``, see
+    :func:`enabled`): no compile is ahead of this process then.
     """
+    if _state["on"] and _first_run() == "background":
+        return True
     import glob
     import sys
 

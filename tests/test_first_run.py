@@ -1,0 +1,166 @@
+"""A first run does not wait for the compiler (issue 15): cold cache → numpy path now, kernels compiled for next time.
+
+``chute`` sets CHUTECLI_FIRST_RUN=background (compiled.compile_in_background_when_cold): a
+process that finds numba's cache without today's kernels (compiled.ready) answers on the numpy
+path and starts chutecli/numerics/compiled/warm.py, detached, to fill the cache.  The answer is
+the same either way to the precision the writers print.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from cli_support import REPO, SMOOTH, invoke
+from kernel_support import kernels, needs_numba
+
+from chutecli.numerics import compiled
+
+pytestmark = needs_numba
+
+
+@pytest.fixture
+def mark(monkeypatch, tmp_path):
+    """The ready mark moved to a temporary folder (the real cache is not touched)."""
+    path = tmp_path / "kernels.ready"
+    monkeypatch.setattr(compiled, "ready_mark", lambda: str(path))
+    return path
+
+
+def test_a_cold_cache_answers_on_numpy_and_compiles_in_the_background(monkeypatch, mark):
+    started = []
+    monkeypatch.setattr(compiled, "_start_warm_process", lambda: started.append(True))
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "background")
+    with kernels(True):
+        assert not compiled.enabled()              # numpy path for this process ...
+        assert started == [True]                   # ... and one compile started for the next
+        assert compiled.cached()                   # so the CLI shows no "compiling" hint
+    mark.write_text("ready\n")
+    with kernels(True):
+        assert compiled.enabled()                  # a warm cache: the kernels
+    assert started == [True]
+    mark.unlink()
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")
+    with kernels(True):
+        assert compiled.enabled()                  # library use: compiles on first use, as before
+    assert started == [True]
+
+
+def test_the_cli_asks_for_background_compiles_and_keeps_an_explicit_choice(monkeypatch):
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "")  # so that monkeypatch restores the variable after the test
+    monkeypatch.delenv("CHUTECLI_FIRST_RUN")
+    compiled.compile_in_background_when_cold()
+    assert os.environ["CHUTECLI_FIRST_RUN"] == "background"
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")
+    compiled.compile_in_background_when_cold()
+    assert os.environ["CHUTECLI_FIRST_RUN"] == "compile"
+
+
+def test_one_compile_at_a_time_and_the_mark_only_after_all_compiled(monkeypatch, mark):
+    from chutecli.numerics.compiled import warm
+
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")  # warm.main sets it; restored after the test
+
+    def must_not_run():
+        raise AssertionError("a second compile while one holds the lock")
+
+    monkeypatch.setattr(warm, "warm", must_not_run)
+    with kernels(True), open(str(mark) + ".lock", "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)                 # another process compiling
+        assert warm.main() == 0
+        assert not mark.exists()
+    ran = []
+
+    def fails_half_way():
+        ran.append(True)
+        raise KeyboardInterrupt  # as if killed: no mark
+
+    monkeypatch.setattr(warm, "warm", fails_half_way)
+    with kernels(True), pytest.raises(KeyboardInterrupt):
+        warm.main()
+    assert ran and not mark.exists()
+    monkeypatch.setattr(warm, "warm", lambda: None)
+    with kernels(True):
+        assert warm.main() == 0                          # the lock of the "killed" one is free again
+        assert mark.read_text().strip() == compiled.sources_digest()
+        assert compiled.ready()
+
+
+def _solve_outputs(out):
+    result = invoke(["solve", SMOOTH, "--out", out])
+    assert result.exit_code == 0, result.output
+    files = {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix == ".csv"}
+    summary = json.loads((out / "summary.json").read_text())
+    return result.stdout, files, summary
+
+
+def _numbers(tree, prefix=""):
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _numbers(v, f"{prefix}.{k}")
+    elif isinstance(tree, list):
+        for i, v in enumerate(tree):
+            yield from _numbers(v, f"{prefix}[{i}]")
+    else:
+        yield prefix, tree
+
+
+def test_the_answer_is_the_same_with_kernels_and_on_the_numpy_path(tmp_path):
+    """What ``chute solve`` prints and the CSVs it writes (%.10g) are identical on both paths;
+    summary.json carries full doubles, where the two agree to round-off (Newton's last iterate)."""
+    with kernels(True):
+        assert compiled.enabled()
+        out_k, csv_k, sum_k = _solve_outputs(tmp_path / "kernels")
+    with kernels(False):
+        out_n, csv_n, sum_n = _solve_outputs(tmp_path / "numpy")
+    assert out_n.replace("numpy", "kernels") == out_k
+    assert csv_k.keys() == csv_n.keys() and csv_k
+    for name in csv_k:
+        assert csv_n[name] == csv_k[name], name
+    flat_k, flat_n = dict(_numbers(sum_k)), dict(_numbers(sum_n))
+    assert flat_k.keys() == flat_n.keys()
+    for key, v in flat_k.items():
+        w = flat_n[key]
+        if isinstance(v, float) and key not in (".residual_norm",):
+            assert w == pytest.approx(v, rel=1e-9, abs=1e-300), key
+        elif key != ".residual_norm":
+            assert w == v, key
+
+
+@pytest.mark.slow
+def test_a_fresh_cache_end_to_end(tmp_path):
+    """Empty NUMBA_CACHE_DIR: the first `chute solve` answers (numpy) and starts the compile; a
+    compile killed half-way leaves no mark, the next one completes, and then the kernels load."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(REPO)}
+    env.pop("CHUTECLI_FIRST_RUN", None)
+    env.pop("CHUTECLI_KERNELS", None)
+    probe = ("from chutecli.numerics import compiled; compiled.compile_in_background_when_cold(); "
+             "print(compiled.enabled(), compiled.ready())")
+
+    def state():
+        out = subprocess.run([sys.executable, "-c", probe], env=env,
+                             capture_output=True, text=True, timeout=600, check=True, cwd=REPO)
+        return out.stdout.split()
+
+    # a compile killed half-way
+    warm = subprocess.Popen([sys.executable, "-m", "chutecli.numerics.compiled.warm"], env=env, cwd=REPO)
+    time.sleep(5.0)
+    warm.kill()
+    warm.wait()
+    run = subprocess.run([sys.executable, "-m", "chutecli.cli", "solve", str(SMOOTH), "--out",
+                          str(tmp_path / "first")], env=env, cwd=REPO, capture_output=True, text=True, timeout=600,
+                         check=False)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "first" / "profile.csv").exists()
+    deadline = time.time() + 1200
+    while state() != ["True", "True"]:
+        assert time.time() < deadline, "the background compile did not finish"
+        time.sleep(10.0)
+    assert not list((tmp_path / "cache").rglob("*.tmp.*"))
+    np.testing.assert_equal(len(list((tmp_path / "cache").rglob("*.ready"))), 1)
