@@ -126,4 +126,7 @@ def _main(
 
 def main(argv: Optional[list[str]] = None):
     """Console-script entry point."""
+    from ..numerics.compiled import compile_in_background_when_cold
+
+    compile_in_background_when_cold()  # a first run answers on the numpy path while the kernels compile
     app(args=argv)
