@@ -80,7 +80,7 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
     """
     import threading
 
-    from .numerics.compiled import wanted
+    from .numerics.compiled import enabled
 
     os.environ[SERVER_DEATHSIG_ENV] = "1" if threading.current_thread() is threading.main_thread() else "0"
     if sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods():
@@ -88,7 +88,10 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
         ctx.set_forkserver_preload([PRELOAD])
     else:
         ctx = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(wanted(),))
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                               # decided here, once: on a first run, every worker takes the numpy path with
+                               # this process even if the background compile finishes during the run
+                               initargs=(enabled(),))
 
 
 # ---------------------------------------------------------------------------

@@ -37,9 +37,11 @@ def test_a_cold_cache_answers_on_numpy_and_compiles_in_the_background(monkeypatc
     started = []
     monkeypatch.setattr(compiled, "_start_warm_process", lambda: started.append(True))
     monkeypatch.setenv("CHUTECLI_FIRST_RUN", "background")
+    monkeypatch.setenv("CHUTECLI_KERNELS", "numba")  # restored after the test
     with kernels(True):
         assert not compiled.enabled()              # numpy path for this process ...
         assert started == [True]                   # ... and one compile started for the next
+        assert os.environ["CHUTECLI_KERNELS"] == "numpy"  # ... and for the workers it starts
         assert compiled.cached()                   # so the CLI shows no "compiling" hint
     mark.write_text("ready\n")
     with kernels(True):
@@ -112,8 +114,9 @@ def _numbers(tree, prefix=""):
 
 
 def test_the_answer_is_the_same_with_kernels_and_on_the_numpy_path(tmp_path):
-    """What ``chute solve`` prints and the CSVs it writes (%.10g) are identical on both paths;
-    summary.json carries full doubles, where the two agree to round-off (Newton's last iterate)."""
+    """What ``chute solve`` prints is identical on both paths, and the CSVs it writes (%.10g) to their
+    last digit but for rare rounding-boundary flips; summary.json carries full doubles, where the two
+    agree to round-off (Newton's last iterate)."""
     with kernels(True):
         assert compiled.enabled()
         out_k, csv_k, sum_k = _solve_outputs(tmp_path / "kernels")
@@ -122,13 +125,27 @@ def test_the_answer_is_the_same_with_kernels_and_on_the_numpy_path(tmp_path):
     assert out_n.replace("numpy", "kernels") == out_k
     assert csv_k.keys() == csv_n.keys() and csv_k
     for name in csv_k:
-        assert csv_n[name] == csv_k[name], name
+        # The two paths agree to round-off (~1e-13), so a number printed with 10 digits can differ in
+        # its last digit where that round-off straddles a rounding boundary (1 number in ~9600 of
+        # profile.csv on the 641-point grid); anything more than one unit in that digit is a real difference.
+        rows_k, rows_n = csv_k[name].decode().splitlines(), csv_n[name].decode().splitlines()
+        assert rows_k[0] == rows_n[0] and len(rows_k) == len(rows_n), name
+        flips = 0
+        for row_k, row_n in zip(rows_k[1:], rows_n[1:]):
+            for a, b in zip(row_k.split(","), row_n.split(",")):
+                if a != b:
+                    flips += 1
+                    assert abs(float(a) - float(b)) <= 1.01e-9 * abs(float(a)), (name, a, b)
+        assert flips <= 1e-3 * len(rows_k) * rows_k[0].count(","), (name, flips)
     flat_k, flat_n = dict(_numbers(sum_k)), dict(_numbers(sum_n))
     assert flat_k.keys() == flat_n.keys()
     for key, v in flat_k.items():
         w = flat_n[key]
         if isinstance(v, float) and key not in (".residual_norm",):
-            assert w == pytest.approx(v, rel=1e-9, abs=1e-300), key
+            # error estimates are relative differences of nearly equal numbers: their round-off is
+            # absolute, ~1e-13 of the quantity, not relative to the (tiny) estimate
+            tiny = 1e-12 if "error" in key else 1e-300
+            assert w == pytest.approx(v, rel=1e-9, abs=tiny), key
         elif key != ".residual_norm":
             assert w == v, key
 

@@ -82,6 +82,9 @@ def enabled() -> bool:
         if _first_run() == "background" and ready_mark() is not None and not ready():
             _start_warm_process()
             _state["on"] = False
+            # Processes started from here on (--jobs workers, a local dask cluster) take the same path,
+            # so one run never mixes the two (they agree only to round-off).
+            os.environ["CHUTECLI_KERNELS"] = "numpy"
     return _state["on"]
 
 
