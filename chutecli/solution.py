@@ -51,6 +51,20 @@ def classify_regime(locked_fraction, frictional_share):
     return REGIMES[0]
 
 
+#: The table and the figure of a Solution, {"frame": f(sol), "figure": f(sol, title)}.  Their one
+#: definition is output/'s, a higher layer: :mod:`chutecli.workflows` (imported with the package)
+#: registers functions that delegate to it, so this module imports nothing above itself.
+PRESENTERS: dict = {}
+
+
+def _presenter(kind: str):
+    try:
+        return PRESENTERS[kind]
+    except KeyError:
+        raise RuntimeError(f"Solution.{'to_dataframe' if kind == 'frame' else 'plot'}: no presenter registered "
+                           f"(import chutecli, which registers chutecli.output's)") from None
+
+
 @dataclass(frozen=True)
 class Solution:
     """One converged steady, fully developed chute flow.
@@ -126,17 +140,11 @@ class Solution:
     def to_dataframe(self):
         """profile.csv as a pandas DataFrame: one row per grid point (and tail point), columns and units as
         :data:`chutecli.output.tables.PROFILE_COLUMNS`."""
-        # The one definition of the table is the writer's; imported here, not at module level, so that
-        # this module stays below output/ (a convenience for notebooks, like plot below).
-        from .output.tables import profile_frame
-
-        return profile_frame(self)
+        return _presenter("frame")(self)
 
     def plot(self, title: str | None = None):
         """Velocity, volume fraction and grain temperature against y/d (locked layers shaded): a figure."""
-        from .output.figures import profile_figure
-
-        return profile_figure(self, title if title is not None else self.case_name)
+        return _presenter("figure")(self, title if title is not None else self.case_name)
 
     @property
     def surface(self):

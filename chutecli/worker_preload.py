@@ -44,7 +44,7 @@ try:
     if enabled():
         from .case import default_case
         from .numerics import shooting
-        from .tracing import sweep_inclination
+        from .analysis.inclination import sweep_inclination
 
         # A short trace runs every kernel a sweep uses (scan, surface ν(1),
         # the compiled Newton, box residual/Jacobian and band LU in the

@@ -31,6 +31,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from . import solution as _solution
 from .analysis.accuracy import discretisation_error
 from .api import checked_arguments, solve
 from .case import H_OVER_D_RANGE, Case, parse_theta_values
@@ -151,7 +152,7 @@ class SweepResult:
     Attributes
     ----------
     case : Case
-    inclinations : tuple of chutecli.tracing.InclinationResult
+    inclinations : tuple of chutecli.analysis.inclination.InclinationResult
         One per inclination, in increasing θ.
     hd_range : (float, float)
         H/d range traced [particle diameters].
@@ -364,7 +365,7 @@ def _no_curve_message(case, results, hd_range, n) -> str:
 
 def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished, scheduler=None):
     """Trace each (θ, fingerprint) of ``todo``, calling ``finished(result, fingerprint)`` as each ends."""
-    from .tracing import sweep_inclination
+    from .analysis.inclination import sweep_inclination
 
     if not todo:
         return
@@ -494,7 +495,7 @@ class StatesResult:
     ----------
     case : Case
         With ``flow.theta_deg`` (and ``flow.H_over_d`` for a depth) set.
-    states : tuple of chutecli.tracing.State
+    states : tuple of chutecli.analysis.inclination.State
         Each with its ``solution``, ``branch``, ``curve`` and ``stable``.
     accuracy : tuple
         The estimated grid error of each state.
@@ -534,7 +535,7 @@ def states(case: Case, *, theta_deg=None, H_over_d=None, flow_rate=None, grid_po
     SolverError
         When no state is found.
     """
-    from .tracing import states_at_depth, states_at_feed
+    from .analysis.inclination import states_at_depth, states_at_feed
 
     case = checked_arguments("states", case, theta_deg=theta_deg, H_over_d=H_over_d, grid_points=grid_points)
     if flow_rate is not None:
@@ -1026,3 +1027,20 @@ def study(study_file, out, jobs: int = 1, scheduler=None, resume: bool = False, 
     counts = run_study(spec, Path(out), jobs=jobs, scheduler=_scheduler("study", scheduler, spec.case),
                        resume=resume, progress=_reporter(progress))
     return StudyResult(folder=Path(out), **counts)
+
+
+# Solution.to_dataframe() / plot() are output/'s table and figure; solution.py sits below output/
+# and cannot import it, so the layer above both hands them down (solution.PRESENTERS).
+def _solution_frame(sol):
+    from .output.tables import profile_frame
+
+    return profile_frame(sol)
+
+
+def _solution_figure(sol, title):
+    from .output.figures import profile_figure
+
+    return profile_figure(sol, title)
+
+
+_solution.PRESENTERS.update(frame=_solution_frame, figure=_solution_figure)

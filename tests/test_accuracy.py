@@ -32,7 +32,8 @@ from chutecli.numerics import grids
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from chutecli.numerics.family import ChuteFamily
 from chutecli.solution import solution_from_state
-from chutecli.tracing import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, states_at_depth, trace_grid
+from chutecli.analysis.inclination import states_at_depth
+from chutecli.tracing import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, trace_grid
 from chutecli.tracing import _on_trace_grid as sweep_on_trace_grid
 from conftest import CASES
 

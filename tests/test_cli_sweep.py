@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import chutecli.tracing
+import chutecli.analysis.inclination
 from chutecli.output.files import MANIFEST
 from cli_support import PNG_MAGIC, REPO, ROUGH, SMOOTH, assert_nothing_written, edited_case, err_lines, invoke, listing, plain  # noqa: F401
 
@@ -87,12 +87,12 @@ def hidden_files(folder: Path) -> list[Path]:
 
 
 def counting(monkeypatch, fail_for=()):
-    """Replace chutecli.tracing.sweep_inclination (imported by the CLI at call time) with a recorder.
+    """Replace chutecli.analysis.inclination.sweep_inclination (imported by the CLI at call time) with a recorder.
 
     Calls the real function, except for an inclination in ``fail_for``, for
     which it raises KeyboardInterrupt (as a Ctrl-C in the middle of it would).
     """
-    real = chutecli.tracing.sweep_inclination
+    real = chutecli.analysis.inclination.sweep_inclination
     calls: list[float] = []
 
     def wrapper(case, theta_deg, *args, **kwargs):
@@ -101,7 +101,7 @@ def counting(monkeypatch, fail_for=()):
             raise KeyboardInterrupt
         return real(case, theta_deg, *args, **kwargs)
 
-    monkeypatch.setattr(chutecli.tracing, "sweep_inclination", wrapper)
+    monkeypatch.setattr(chutecli.analysis.inclination, "sweep_inclination", wrapper)
     return calls
 
 
@@ -109,7 +109,7 @@ def forbid_recomputation(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("sweep_inclination was called on a resumed sweep")
 
-    monkeypatch.setattr(chutecli.tracing, "sweep_inclination", boom)
+    monkeypatch.setattr(chutecli.analysis.inclination, "sweep_inclination", boom)
 
 
 def interpolate_on_branch(rows: pd.DataFrame, mdot: float):

@@ -168,10 +168,10 @@ def test_two_states_with_one_surface_temperature_are_both_traced():
 @pytest.mark.parametrize("A", [60.0, 50.0])
 def test_states_listed_at_a_depth_are_every_crossing(A):
     """chute solve --all lists the states of the traced curves at its depth
-    (sweep.states_on_trace): every crossing of every curve, each once, those
+    (analysis.inclination.states_on_trace): every crossing of every curve, each once, those
     exactly at the end of the range (H/d = 60, where every curve of rough 19°
     but the first ends) included."""
-    from chutecli.tracing import states_on_trace
+    from chutecli.analysis.inclination import states_on_trace
 
     case, trace, family, cont = traced("rough", 19.0)
     listed = [s.solution for s in states_on_trace(case, trace, "parameter", float(np.log(A)))]

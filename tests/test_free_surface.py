@@ -22,7 +22,7 @@ from chutecli.case import CaseError, apply_overrides
 from chutecli.model import constitutive as c
 from chutecli.model import equations as eq
 from chutecli.model.free_surface import Asymptotic
-from chutecli.tracing import sweep_inclination
+from chutecli.analysis.inclination import sweep_inclination
 
 ASYMPTOTIC = ["model.free_surface=asymptotic"]
 

@@ -34,12 +34,7 @@ LAYERS = [
 RANK = {unit: k for k, layer in enumerate(LAYERS) for unit in layer}
 
 #: (importer, imported): why it is still there.
-KNOWN = {
-    ("tracing", "analysis"): "tracing.analyse and the --all/--mdot states use analysis.branches; analyse belongs in "
-                             "analysis/ (structure issue)",
-    ("solution", "output"): "Solution.to_dataframe()/plot(): notebook conveniences that call the one writer and the "
-                            "one figure of output/, imported inside the methods",
-}
+KNOWN: dict = {}
 
 
 def _imports():

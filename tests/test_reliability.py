@@ -484,6 +484,6 @@ def test_transient_arguments_are_checked_before_any_work(monkeypatch, kwargs, er
 
 
 def test_sweep_checkpoint_type_is_checked_first(monkeypatch):
-    monkeypatch.setattr("chutecli.tracing.sweep_inclination", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr("chutecli.analysis.inclination.sweep_inclination", lambda *a, **k: pytest.fail("work started"))
     with pytest.raises(ArgumentTypeError, match="checkpoint"):
         chutecli.sweep(chutecli.default_case(), theta_deg=16, checkpoint=42)

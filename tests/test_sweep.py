@@ -20,7 +20,8 @@ from chutecli.numerics import discretisation as ds
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
 from chutecli.numerics.steady import interpolate_state
-from chutecli.tracing import analyse, sweep_inclination, trace_inclination
+from chutecli.analysis.inclination import analyse, sweep_inclination
+from chutecli.tracing import trace_inclination
 from conftest import CASES
 
 N = 81

@@ -139,7 +139,7 @@ def test_compare_and_its_files(tmp_path):
 def test_every_function_rejects_a_bad_argument_before_any_work(monkeypatch, function, kwargs, error, text):
     def no_work(*a, **k):
         pytest.fail("work started")
-    for name in ("chutecli.tracing.sweep_inclination", "chutecli.api._converge_seeds",
+    for name in ("chutecli.analysis.inclination.sweep_inclination", "chutecli.api._converge_seeds",
                  "chutecli.analysis.curves.curves_for", "chutecli.tracing.trace_inclination"):
         monkeypatch.setattr(name, no_work)
     with pytest.raises(error) as info:

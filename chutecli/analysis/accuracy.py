@@ -164,7 +164,7 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     coarse solve uses the case's Newton options (tolerance, lock smoothing).
     ``grid_points``: the n the solve was given (default: the case's).
     ``traced``: ``sol`` is a state found on a traced curve
-    (:func:`chutecli.tracing.states_at_depth`, ``states_at_feed``), whose grid is
+    (:func:`chutecli.analysis.inclination.states_at_depth`, ``states_at_feed``), whose grid is
     the trace's (:func:`chutecli.tracing.trace_grid`), not the solve's.
     Returns a :class:`~chutecli.analysis.accuracy.GridErrorEstimate`; where
     none can be made (a Picard solution, whose scheme the coarse Newton solve

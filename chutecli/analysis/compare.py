@@ -1,7 +1,7 @@
 """Measured points against computed ṁ*–m_T* curves (pure: tables in, tables out).
 
 Inputs are a validated data table (:mod:`chutecli.data`) and, per
-inclination, the :class:`~chutecli.tracing.InclinationResult` of the sweep
+inclination, the :class:`~chutecli.analysis.inclination.InclinationResult` of the sweep
 engine.  Nothing here solves anything.
 
 Per point (θ, m_T*, ṁ*, σ_m, σ_ṁ):

@@ -3,7 +3,7 @@
 - :func:`hd_range_for` — the H/d range to trace so that the curves cover the
   data's hold-ups;
 - :func:`curve_at` — one inclination traced with the sweep engine
-  (:func:`chutecli.tracing.sweep_inclination`), optionally with parameter
+  (:func:`chutecli.analysis.inclination.sweep_inclination`), optionally with parameter
   overrides; a module-level function so that it can run in a worker process;
 - :func:`curves_for` — every inclination of a data set, cached per
   (case, θ, range, grid) in the calling process and optionally in parallel;
@@ -54,7 +54,7 @@ def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=S
     caught: a parameter set where the tracer fails counts as "no curve".
     """
     from ..case import apply_overrides
-    from ..tracing import sweep_inclination
+    from .inclination import sweep_inclination
 
     if overrides:
         case = apply_overrides(case, list(overrides))

@@ -102,7 +102,7 @@ def write_inclination(result, out: Path, fp: str):
 
 def load_inclination(out: Path, theta_deg: float, fp: str):
     """A finished inclination from a previous run, or None if absent or computed differently."""
-    from ..tracing import InclinationResult
+    from ..analysis.inclination import InclinationResult
 
     path = inclination_folder(out, theta_deg) / "result.json"
     if not path.exists():
