@@ -14,6 +14,7 @@ import numpy as np
 
 from .errors import SolverError
 from .model.equations import volume_fraction_from_logit
+from .model.free_surface import FREE_SURFACES, condition
 from .model.parameters import FlowParameters
 from .numerics import discretisation as ds
 from .numerics import grids, shooting
@@ -166,8 +167,8 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
     guesses = shooting.bracket_paths(prm, lnT_top, mismatch, paths, smoothing, scan["n_steps"])
     guesses += _stiff_guesses(prm, lnT_top, mismatch, smoothing)
     for s, profile in guesses:
-        if prm.free_surface == "asymptotic":
-            # resolve the tail's e-folding length T∞*/A below the matching height
+        if condition(prm).thin_top_layer:
+            # resolve the thin layer below Y = 1 (the tail's e-folding length T∞*/A)
             grid = clustered_grid(prm, np.exp(s), n_uniform)
             problem = DiscreteProblem(prm, grid, problem.options)
         grid = problem.grid
@@ -199,7 +200,7 @@ def _stiff_guesses(prm, lnT_top, mismatch, smoothing):
     brackets that involve such a re-shot point are returned (the others are
     already bracketed by the scan).
     """
-    if prm.free_surface != "asymptotic":
+    if not condition(prm).thin_top_layer:
         return []
     bad = ~np.isfinite(mismatch)
     if not bad.any():
@@ -247,8 +248,9 @@ def _solve_picard(case, problem, prm, start, scan):
     from .case import CaseError
     from .numerics.picard import picard_solve, picard_state
 
-    if prm.free_surface != "force-balance" or prm.include_f4:
-        raise CaseError(f"{case.source}: numerics.method: 'picard' is the paper's scheme for the force-balance "
+    if not condition(prm).picard or prm.include_f4:
+        surfaces = " or ".join(name for name, cond in FREE_SURFACES.items() if cond.picard)
+        raise CaseError(f"{case.source}: numerics.method: 'picard' is the paper's scheme for the {surfaces} "
                         f"surface with f4 = 0; use 'newton' with model.free_surface = {prm.free_surface!r}, "
                         f"f4 = {str(prm.include_f4).lower()}")
     grid = problem.grid
@@ -424,7 +426,7 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
     problem = _problem(case, prm, grid_points)
     start = case.numerics.start if start is None else start
     if initial is not None:
-        if prm.free_surface == "asymptotic":
+        if condition(prm).thin_top_layer:
             n_uniform = int(grid_points or case.numerics.grid_points)
             problem = DiscreteProblem(prm, clustered_grid(prm, initial.T_star[-1], n_uniform), problem.options)
         x0 = interpolate_state(initial.state, ds.Grid(initial.Y), problem.grid, prm)

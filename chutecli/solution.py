@@ -280,24 +280,22 @@ class Solution:
         return (f"profiles N = {fine}; m_T*, ṁ*, u*_slip Richardson-extrapolated "
                 f"from N = {mid} and {fine}")
 
-    # --- above the matching height (asymptotic free surface, docs/model.md §4) ----
+    # --- above Y = 1 (e.g. the asymptotic free surface's tail, docs/model.md §4) ----
     @property
     def has_tail(self) -> bool:
-        return self.parameters.free_surface == "asymptotic"
+        return self.surface.has_tail
 
     def tail(self, nu_end=1e-6, points=60):
-        """The asymptote (5.4)–(5.6) above the matching height, up to ν = ``nu_end``.
+        """What lies above Y = 1 (the asymptote (5.4)–(5.6) above the matching height), up to ν = ``nu_end``.
 
         Returns a dict of arrays (Y, y_over_d, nu, u_star, T_star) and the
-        scalars T_infinity, u_infinity, or None for a sharp surface.
+        asymptote's scalars T_infinity, u_infinity, or None for a sharp surface.
         """
         if not self.has_tail:
             return None
         prm = self.parameters
         surface = self.surface
-        Tinf = float(np.real(surface.temperature_at_infinity(self.T_star[-1], prm)))
-        s_end = np.log(prm.matching_volume_fraction / nu_end)
-        Y = 1.0 + np.linspace(0.0, s_end, points)[1:] * Tinf / prm.A
+        Y = surface.tail_heights(self.T_star[-1], prm, nu_end, points)
         tail = surface.tail_profile(Y, self.nu[-1], self.T_star[-1], self.u_star[-1], prm)
         tail.update(Y=Y, y_over_d=prm.A * Y)
         return tail
@@ -305,12 +303,12 @@ class Solution:
     @property
     def T_infinity(self) -> float:
         """T∞*, the grain temperature of the asymptote far above (nan for a sharp surface)."""
-        return float(self.tail(points=2)["T_infinity"]) if self.has_tail else float("nan")
+        return float(self.tail(points=2).get("T_infinity", np.nan)) if self.has_tail else float("nan")
 
     @property
     def u_infinity(self) -> float:
         """u∞*, the velocity of the asymptote far above (nan for a sharp surface)."""
-        return float(self.tail(points=2)["u_infinity"]) if self.has_tail else float("nan")
+        return float(self.tail(points=2).get("u_infinity", np.nan)) if self.has_tail else float("nan")
 
     @property
     def tail_efolding_d(self) -> float:
@@ -352,16 +350,7 @@ class Solution:
 
     def headline(self) -> dict:
         """The numbers a summary reports, as plain floats."""
-        extra = {}
-        if self.has_tail:
-            extra = {
-                "H_over_d_is": "the matching height of the asymptotic free surface (totals include the tail)",
-                "matching_volume_fraction": self.parameters.matching_volume_fraction,
-                "T_infinity_star": self.T_infinity,
-                "u_infinity_star": self.u_infinity,
-                "tail_efolding_height_d": self.tail_efolding_d,
-            }
-        return {**extra,
+        return {**self.surface.headline(self),
             "m_T_star": self.holdup,
             "mdot_star": self.flow_rate,
             "u_slip_star": self.slip_velocity,

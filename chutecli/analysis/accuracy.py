@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.free_surface import condition
 from ..numerics import discretisation as ds
 from ..numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from ..api import _problem
@@ -160,7 +161,7 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     """Estimated grid error of a solution of ``case`` (:mod:`chutecli.analysis.accuracy`).
 
     The coarse grid is of the solve's own family with (n + 1)/2 points
-    (uniform, or :func:`clustered_grid` under the asymptotic surface), and the
+    (uniform, or :func:`clustered_grid` under a condition with a thin top layer), and the
     coarse solve uses the case's Newton options (tolerance, lock smoothing).
     ``grid_points``: the n the solve was given (default: the case's).
     ``traced``: ``sol`` is a state found on a traced curve
@@ -182,7 +183,7 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     ratio = (n - 1) / (n_c - 1)
     if traced:
         coarse = trace_grid(case, n_c, ratio)
-    elif prm.free_surface == "asymptotic":
+    elif condition(prm).thin_top_layer:
         coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)
     else:
         coarse = ds.Grid.uniform(n_c)

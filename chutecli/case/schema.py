@@ -7,11 +7,13 @@ validates a file into these classes is in :mod:`.validation`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import tomli_w
 
+from chutecli.model.free_surface import FREE_SURFACES
 from chutecli.model.parameters import FlowParameters, make_flow_parameters
 
 
@@ -20,7 +22,8 @@ from chutecli.model.parameters import FlowParameters, make_flow_parameters
 # solver that adds a method only has to extend the tuple.
 # ---------------------------------------------------------------------------
 
-FREE_SURFACE_CONDITIONS: tuple[str, ...] = ("force-balance", "asymptotic")
+#: The free-surface registry itself (name → condition): a condition registered later is valid too.
+FREE_SURFACE_CONDITIONS: Mapping[str, Any] = FREE_SURFACES
 START_STRATEGIES: tuple[str, ...] = ("loose", "dense")
 SOLVER_METHODS: tuple[str, ...] = ("newton", "picard")
 TRANSIENT_ENTRIES: tuple[str, ...] = ("dense", "loose")

@@ -24,6 +24,7 @@ except ModuleNotFoundError:  # Python 3.10: same parser, different name
     import tomli as tomllib  # type: ignore[no-redef]
 
 from chutecli.errors import CaseError
+from chutecli.model.free_surface import FREE_SURFACE_REQUIREMENTS, FREE_SURFACES
 
 from . import schema
 from .table2 import BASE_PRESETS, MATERIAL_PRESETS
@@ -268,21 +269,16 @@ def _onset_below_packing(v: dict[str, Any]):
     )
 
 
-#: The [model] options a free-surface condition needs, and their values.  The exponential tail
-#: (5.4)–(5.6) exists only with the kinetic pressure (with p_k = 0 the stress falls as ν², not ν, and
-#: there is no tail), and the paper derived it with f4 = 0.
-FREE_SURFACE_NEEDS: dict[str, dict[str, bool]] = {"asymptotic": {"kinetic_pressure": True, "f4": False}}
+#: The [model] options each free-surface condition needs, and their values: a live view of the
+#: registry (FreeSurface.requires), so a condition registered later is in it too.
+FREE_SURFACE_NEEDS: Mapping[str, Mapping[str, Any]] = FREE_SURFACE_REQUIREMENTS
 
 
-def _asymptote_needs_full_theory(v: dict[str, Any]):
-    if all(v[key] == value for key, value in FREE_SURFACE_NEEDS.get(v["free_surface"], {}).items()):
-        return None
-    return (
-        "free_surface",
-        ("free_surface", "kinetic_pressure", "f4"),
-        "'asymptotic' needs the full theory (kinetic_pressure = true, f4 = false): the exponential "
-        "low-density tail (5.4)-(5.6) exists only with the kinetic pressure and was derived with f4 = 0",
-    )
+def _free_surface_requirements(v: dict[str, Any]):
+    # Each condition states the model options it needs (model/free_surface.py).
+    cond = FREE_SURFACES[v["free_surface"]]
+    msg = cond.unmet_requirements(v)
+    return None if msg is None else ("free_surface", ("free_surface", *cond.requires), msg)
 
 
 def _depth_range_ordered(v: dict[str, Any]):
@@ -355,7 +351,7 @@ _SECTIONS: dict[str, _Section] = {
             # ν⁰ of the asymptote (5.4)–(5.6): small, and below any onset of friction
             "matching_volume_fraction": _Key("number", 0.001, _interval(0.0, 0.05, lo_open=True, hi_open=False)),
         },
-        cross_checks=(_asymptote_needs_full_theory,),
+        cross_checks=(_free_surface_requirements,),
     ),
     "flow": _Section(
         Flow,

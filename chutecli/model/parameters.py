@@ -39,7 +39,7 @@ class FlowParameters:
     include_f4 : bool
         Keep the ∇ν-driven energy flux f4 (the paper's default is False).
     free_surface : str
-        Condition at Y = 1: "force-balance" or "asymptotic"
+        Condition at Y = 1: a name in :data:`chutecli.model.free_surface.FREE_SURFACES`
         (:mod:`chutecli.model.free_surface`).
     matching_volume_fraction : float
         ν⁰, the volume fraction at the matching height of the asymptotic

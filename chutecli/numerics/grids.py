@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.free_surface import FREE_SURFACES, condition
 from .discretisation import Grid
 
 #: Cells of the base of the top cluster on 161 points: the first cell is this
@@ -50,9 +51,7 @@ ORDER = 2
 def tail_cell(prm, T_top, n_uniform):
     """First cell below the matching height: a tenth of the tail's e-folding length
     T∞*/A on 161 points, and proportionally smaller on finer grids."""
-    from ..model.free_surface import condition
-
-    T_inf = float(np.real(condition(prm).temperature_at_infinity(T_top, prm)))
+    T_inf = float(np.real(condition(prm).top_scale_d(T_top, prm)))
     return min(TAIL_CELL_FRACTION * T_inf / prm.A * 160.0 / (n_uniform - 1), 0.5 / (n_uniform - 1))
 
 
@@ -71,7 +70,7 @@ def solve_grid(prm, n_points, T_top=None):
     """The grid of a solve with ``n_points`` (uniform points) for a flow whose
     surface temperature is (about) ``T_top``: clustered under the asymptotic
     surface, uniform otherwise (and when T_top is not known yet)."""
-    if prm.free_surface == "asymptotic" and T_top is not None:
+    if condition(prm).thin_top_layer and T_top is not None:
         return clustered_grid(prm, T_top, n_points)
     return Grid.uniform(n_points)
 
@@ -84,7 +83,7 @@ def trace_grid(case, n, cell_scale=1.0):
     :func:`clustered_grid` does with n: the coarse grid of the
     grid-error estimate of a traced state, with (n − 1)/r + 1 uniform points.
     """
-    if case.model.free_surface == "asymptotic":
+    if FREE_SURFACES[case.model.free_surface].thin_top_layer:
         return Grid.top_clustered(n, TRACE_TOP_CELL * cell_scale, TRACE_CLUSTER_RATIO**cell_scale)
     return Grid.uniform(n)
 

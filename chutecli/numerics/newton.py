@@ -35,6 +35,9 @@ class NewtonResult:
         Why the iteration stopped.
     history : list of float
         Residual norm before each step.
+    backend : str
+        Which loop ran, set by :meth:`chutecli.numerics.steady.DiscreteProblem.solve`:
+        "compiled", or "numpy (why the compiled loop did not apply)".
     """
 
     x: np.ndarray
@@ -43,6 +46,7 @@ class NewtonResult:
     iterations: int
     message: str
     history: list = field(default_factory=list)
+    backend: str = ""
 
 
 def newton_step(x, evaluate, bandwidth, max_step=None):

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..model import constitutive as c
 from ..model import equations as eq
+from ..model.free_surface import condition
 from ..model.parameters import FlowParameters
 from . import compiled
 
@@ -66,21 +67,22 @@ def _derivatives(y, prm: FlowParameters, smoothing=0.0):
 def surface_state(lnT_top, prm: FlowParameters):
     """(z, ln T*, G, u_rel) at Y = 1 for given ln T*(1), from the free-surface condition.
 
-    Force balance: ν(1) from (3.11) with (3.7), zero flux (3.6).  Asymptotic:
-    ν(1) = ν⁰ and the asymptote's temperature gradient.
+    ``condition(prm).surface_values``; e.g. force balance: ν(1) from (3.11)
+    with (3.7), zero flux (3.6); asymptotic: ν(1) = ν⁰ and the asymptote's
+    temperature gradient.
     """
-    from ..model.free_surface import condition
-
     lnT_top = np.asarray(lnT_top, float)
-    if compiled.enabled() and prm.free_surface == "force-balance":
-        # ForceBalance.surface_values, compiled: its vectorised root-finding is a third of a cold solve
+    surface = condition(prm)
+    if compiled.enabled() and surface.compiled:
+        # the kernels' built-in condition (force balance), compiled: its vectorised root-finding is a third
+        # of a cold solve
         from .compiled.scan import depthless_parameters, surface_volume_fractions
 
         T = np.ascontiguousarray(np.exp(lnT_top), dtype=float).reshape(-1)
         nu1 = surface_volume_fractions(T, depthless_parameters(prm)).reshape(lnT_top.shape)
         G1 = np.zeros_like(nu1)
     else:
-        nu1, G1 = condition(prm).surface_values(np.exp(lnT_top), prm)
+        nu1, G1 = surface.surface_values(np.exp(lnT_top), prm)
     z1 = eq.logit_from_volume_fraction(nu1, prm.nu0)
     return np.stack([z1, lnT_top, G1, np.zeros_like(lnT_top)])
 
@@ -98,21 +100,22 @@ def base_mismatch(y0, prm: FlowParameters, smoothing=0.0):
     return (G - g_base) / prm.A**2, u_slip
 
 
-#: First RK4 step below the matching height under the asymptotic surface.
+#: First RK4 step below Y = 1 under a condition with a thin top layer (the asymptotic surface).
 FIRST_STEP = 1e-15
 
 
 def scan_heights(prm: FlowParameters, n_steps=400):
     """Heights Y of the fixed RK4 steps, from Y = 1 down to Y = 0.
 
-    Uniform for a sharp surface.  Under the asymptotic free surface a cold
-    top makes ν rise from ν⁰ to near packing within ΔY ~ (T∞*/A) ln(ν0/ν⁰),
-    which can be 1e-10 of the depth for a thick, cold block: the steps then
-    start at FIRST_STEP below the matching height and grow geometrically (×1.1)
-    to 1/n_steps.
+    Uniform, except under a condition with a thin top layer
+    (:attr:`~chutecli.model.free_surface.FreeSurface.thin_top_layer`).  Under
+    the asymptotic free surface a cold top makes ν rise from ν⁰ to near
+    packing within ΔY ~ (T∞*/A) ln(ν0/ν⁰), which can be 1e-10 of the depth
+    for a thick, cold block: the steps then start at FIRST_STEP below the
+    matching height and grow geometrically (×1.1) to 1/n_steps.
     """
     h = 1.0 / n_steps
-    if prm.free_surface != "asymptotic":
+    if not condition(prm).thin_top_layer:
         return 1.0 - np.arange(n_steps + 1) * h
     k = int(np.ceil(np.log(h / FIRST_STEP) / np.log(1.1)))
     graded = FIRST_STEP * 1.1 ** np.arange(k)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..model import equations as eq
+from ..model import free_surface
 from ..model.parameters import FlowParameters
 from . import compiled
 from . import discretisation as ds
@@ -56,17 +57,19 @@ class DiscreteProblem:
         """Damped Newton from ``x0`` (:func:`chutecli.numerics.newton.newton`).
 
         The whole iteration runs compiled (:mod:`.compiled.newton`, the same
-        algorithm and numbers) when the kernels are on and cover the problem.
+        algorithm and numbers) when the kernels are on and cover the problem;
+        the result's ``backend`` says which loop ran and, for numpy, why.
         """
-        if compiled.enabled():
+        why = self.compiled_newton_declined(x0)
+        if not why:
             from .compiled import newton as compiled_newton
 
-            if compiled_newton.supports(x0, self.prm, self.options.lock_smoothing):
-                result = compiled_newton.solve(x0, self.grid, self.prm, self.options.tol, self.options.maxiter,
-                                               self._max_step, NEWTON_DEFAULTS["min_damping"])
-                if result is not None:
-                    return result
-        return newton(
+            result = compiled_newton.solve(x0, self.grid, self.prm, self.options.tol, self.options.maxiter,
+                                           self._max_step, NEWTON_DEFAULTS["min_damping"])
+            if result is not None:
+                return replace(result, backend="compiled")
+            why = "the compiled loop handed back (iteration limit above its own, or a division by zero)"
+        result = newton(
             x0,
             self.evaluate,
             self.residual,
@@ -75,6 +78,20 @@ class DiscreteProblem:
             maxiter=self.options.maxiter,
             max_step=self._max_step,
         )
+        return replace(result, backend=f"numpy ({why})")
+
+    def compiled_newton_declined(self, x0) -> str:
+        """Why the compiled Newton loop does not apply to a solve from ``x0`` ("" if it does)."""
+        if not compiled.enabled():
+            return "compiled kernels off"
+        surface = free_surface.condition(self.prm)
+        if not surface.compiled:
+            return f"the compiled kernels do not implement the free surface {surface.name!r}"
+        from .compiled import newton as compiled_newton
+
+        if not compiled_newton.supports(x0, self.prm, self.options.lock_smoothing):
+            return "lock smoothing, a complex or batched state, or an array depth"
+        return ""
 
 
 def state_from_profiles(prm: FlowParameters, u, lnT, G, z):
