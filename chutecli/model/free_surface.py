@@ -28,8 +28,8 @@ temperature gradient.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from types import MappingProxyType
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
