@@ -59,7 +59,9 @@ def fixed():
 
 @pytest.fixture
 def fixed_case(smooth_case, fixed):
-    return apply_overrides(smooth_case, FIXED)
+    """The smooth case at 16°, H/d = 20 under the test condition; a solve answers on its own grid (no
+    Richardson refinement), so that grids can be compared one by one."""
+    return apply_overrides(smooth_case, FIXED + ["numerics.richardson=false"])
 
 
 def test_the_case_key_takes_its_names_and_checks_from_the_registry(smooth_case, fixed):
