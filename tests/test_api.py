@@ -170,6 +170,7 @@ def test_find_solutions_finds_every_root_of_a_fine_uniform_scan(rough_states):
 
 def test_start_picks_the_loosest_or_densest_state(rough_states):
     case, sols = rough_states
+    case = apply_overrides(case, ["numerics.richardson=false"])  # find_solutions' own grid, not extrapolated
     for start, want in (("loose", sols[-1]), ("dense", sols[0])):
         got = chutecli.solve(case, theta_deg=19.0, H_over_d=10.0, grid_points=N, start=start)
         assert got.start == start and got.n_solutions_found == len(sols)
@@ -184,6 +185,7 @@ def test_start_picks_the_loosest_or_densest_state(rough_states):
 def test_a_warm_start_converges_to_the_cold_solution(smooth_case):
     """initial= carries a coarse solution to a finer grid without a scan: the same state as a cold
     solve on that grid (one smooth 16° state at H/d = 20), recorded as "warm"."""
+    smooth_case = apply_overrides(smooth_case, ["numerics.richardson=false"])  # one grid, N points
     coarse = chutecli.solve(smooth_case, grid_points=41)
     warm = chutecli.solve(smooth_case, grid_points=N, initial=coarse)
     cold = chutecli.solve(smooth_case, grid_points=N)

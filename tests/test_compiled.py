@@ -187,7 +187,7 @@ def test_kernel_refuses_a_state_that_does_not_fit_the_grid(smooth_case):
 def test_kernel_gives_non_finite_values_where_numpy_does(smooth_case):
     """At the edge of the physical range (ν(0) = ν0 in floating point) both paths give non-finite
     values; the kernel must not raise (Newton's line search relies on seeing them)."""
-    sol = chutecli.solve(smooth_case, grid_points=21)
+    sol = chutecli.solve(apply_overrides(smooth_case, ["numerics.richardson=false"]), grid_points=21)
     x = sol.state.copy()
     x[4] = 40.0  # z = logit ν at the base
     for on in (False, True):

@@ -2,7 +2,7 @@
 
 ``chute`` sets CHUTECLI_FIRST_RUN=background (compiled.compile_in_background_when_cold): a
 process that finds numba's cache without today's kernels (compiled.ready) answers on the numpy
-path and starts chutecli/numerics/compiled/warm.py, detached, to fill the cache.  The answer is
+path and starts chutecli/warm_kernels.py, detached, to fill the cache.  The answer is
 the same either way to the precision the writers print.
 """
 
@@ -65,7 +65,7 @@ def test_the_cli_asks_for_background_compiles_and_keeps_an_explicit_choice(monke
 
 
 def test_one_compile_at_a_time_and_the_mark_only_after_all_compiled(monkeypatch, mark):
-    from chutecli.numerics.compiled import warm
+    from chutecli import warm_kernels as warm
 
     monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")  # warm.main sets it; restored after the test
 
@@ -166,7 +166,7 @@ def test_a_fresh_cache_end_to_end(tmp_path):
         return out.stdout.split()
 
     # a compile killed half-way
-    warm = subprocess.Popen([sys.executable, "-m", "chutecli.numerics.compiled.warm"], env=env, cwd=REPO)
+    warm = subprocess.Popen([sys.executable, "-m", "chutecli.warm_kernels"], env=env, cwd=REPO)
     time.sleep(5.0)
     warm.kill()
     warm.wait()

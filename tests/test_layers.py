@@ -29,7 +29,7 @@ LAYERS = [
     ("output",),
     ("workflows", "studies"),
     ("cli",),
-    ("worker_preload", "__init__", "__main__"),
+    ("worker_preload", "warm_kernels", "__init__", "__main__"),
 ]
 RANK = {unit: k for k, layer in enumerate(LAYERS) for unit in layer}
 

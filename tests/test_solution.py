@@ -201,7 +201,8 @@ def test_asymptotic_totals_add_the_tail_profile(smooth_case):
     """Under the asymptotic surface m_T* and ṁ* include the layer above the matching height: the
     difference from the layer's own trapezium integral equals the trapezium integral of the tail profile
     Solution.tail() returns (ν ∝ e^{−s} over s = (y − H)/(d T∞*), fine enough for 1e-4)."""
-    case = apply_overrides(smooth_case, ["model.free_surface=asymptotic"])
+    # one grid: the totals are that grid's own (not Richardson-extrapolated), so the trapezium rules compare
+    case = apply_overrides(smooth_case, ["model.free_surface=asymptotic", "numerics.richardson=false"])
     # H/d = 10: a loose flow with a thick tail (T∞* ≈ 0.54 d; 1e-4 d under the block at H/d = 20)
     sol = chutecli.solve(case, theta_deg=THETA, H_over_d=10.0, grid_points=81)
     assert sol.has_tail

@@ -66,7 +66,7 @@ def enabled() -> bool:
     ``CHUTECLI_FIRST_RUN=background`` (what the ``chute`` command sets,
     :func:`compile_in_background_when_cold`): then this process runs on the
     numpy path (the same answer to round-off) and a detached process
-    (:mod:`.warm`) fills the cache for the next one.
+    (:mod:`chutecli.warm_kernels`) fills the cache for the next one.
     """
     if _state["on"] and not _state["checked"]:
         _state["checked"] = True
@@ -107,7 +107,7 @@ def ready_mark():
     Beside the cache of the box kernel (where numba's cache locator put it:
     ``NUMBA_CACHE_DIR``, the package's ``__pycache__`` or the user's cache
     folder), named after :func:`sources_digest` and the numba version; written
-    by :mod:`.warm` after it compiled everything.
+    by :mod:`chutecli.warm_kernels` after it compiled everything.
     """
     import numba
 
@@ -120,13 +120,13 @@ def ready_mark():
 
 
 def ready() -> bool:
-    """Whether the kernels are compiled into numba's disk cache (by :mod:`.warm`), so loading them takes ~1 s."""
+    """Whether the kernels are compiled into numba's disk cache (by :mod:`chutecli.warm_kernels`), so loading them takes ~1 s."""
     mark = ready_mark()
     return mark is not None and os.path.exists(mark)
 
 
 def _start_warm_process() -> None:
-    """Start :mod:`.warm` detached (own session, no terminal, output discarded); it outlives this process."""
+    """Start :mod:`chutecli.warm_kernels` detached (own session, no terminal, output discarded); it outlives this process."""
     import subprocess
     import sys
     from pathlib import Path
@@ -136,7 +136,7 @@ def _start_warm_process() -> None:
            "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}
     env.pop("CHUTECLI_KERNELS", None)
     try:
-        subprocess.Popen([sys.executable, "-m", "chutecli.numerics.compiled.warm"], env=env, cwd=root,
+        subprocess.Popen([sys.executable, "-m", "chutecli.warm_kernels"], env=env, cwd=root,
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True, close_fds=True)
     except OSError:

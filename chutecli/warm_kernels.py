@@ -1,4 +1,4 @@
-"""Compile every kernel into numba's disk cache, then mark the cache ready: ``python -m chutecli.numerics.compiled.warm``.
+"""Compile every kernel into numba's disk cache, then mark the cache ready: ``python -m chutecli.warm_kernels``.
 
 Started, detached, by a first ``chute`` run that found the cache cold
 (:func:`chutecli.numerics.compiled.enabled`); that run answers on the numpy
@@ -28,11 +28,11 @@ def warm() -> None:
 
     import chutecli
     from chutecli.numerics import banded, compiled, shooting
-    from chutecli.tracing import sweep_inclination
+    from chutecli.tracing import trace_inclination
 
     case = chutecli.default_case()
     chutecli.solve(case, grid_points=41)                       # scan, surface ν(1), compiled Newton
-    sweep_inclination(case, 16.0, (9.0, 11.0), 21)              # box residual/Jacobian, band LU in continuation
+    trace_inclination(case, 16.0, (9.0, 11.0), 21)              # box residual/Jacobian, band LU in continuation
     shooting.shoot(case.flow_parameters(16.0, 10.0), -1.0)      # LSODA's right-hand side
     old = compiled.set_scan_threads(2)
     try:                                                        # the threaded scan
