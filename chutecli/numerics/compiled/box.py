@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from ...model import free_surface
 from ._jit import jit
 from .physics import c, eq, params, with_depth
 
@@ -233,7 +234,7 @@ def residual(x, grid, prm):
     _check_size(x, grid)
     F = np.empty(x.size)
     box(x, grid.h, grid.cell_weight, params(prm), False, F, _EMPTY2, _EMPTY1)
-    if prm.free_surface != "force-balance":
+    if not free_surface.condition(prm).compiled:  # rows the kernel does not have built in
         F[-2:] = _top_rows(x, prm, jacobian=False)
     return F
 
@@ -252,7 +253,7 @@ def residual_and_jacobian(x, grid, prm):
         # the edge of the physical range): report it as numpy would, non-finite
         F[:] = ab[:] = Fp[:] = np.nan
         return F, ab, Fp
-    if prm.free_surface != "force-balance":
+    if not free_surface.condition(prm).compiled:  # rows the kernel does not have built in
         r, dr_dx, dr_dp = _top_rows(x, prm, jacobian=True)
         F[-2:] = r
         Fp[-2:] = dr_dp
@@ -271,7 +272,6 @@ def _top_rows(x, prm, jacobian):
     top node's five unknowns and ln A by complex steps in one vectorised
     call.  A new condition thus needs no kernel code.
     """
-    from ...model import free_surface
     from ...model.equations import volume_fraction_from_logit
 
     top = x[-5:]

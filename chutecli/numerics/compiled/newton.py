@@ -126,10 +126,11 @@ def newton_box(x0, h, w, P, tol, maxiter, max_step, min_damping, x, history):
 
 
 def supports(x0, prm, smoothing) -> bool:
-    """Whether :func:`solve` applies: the box kernel's conditions and the force-balance surface."""
+    """Whether :func:`solve` applies: the box kernel's conditions and a surface built into the kernels."""
+    from ...model.free_surface import condition
     from . import box as box_module
 
-    return prm.free_surface == "force-balance" and box_module.supports(x0, prm, smoothing)
+    return condition(prm).compiled and box_module.supports(x0, prm, smoothing)
 
 
 #: The kernel records the residual history in an array of maxiter + 1
