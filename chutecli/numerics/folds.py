@@ -1,0 +1,495 @@
+"""Continuation of a fold point in a second parameter (two-parameter continuation).
+
+A one-parameter family G(y, μ, q) = 0, y ∈ ℝᴺ, has a *fold* (turning point)
+in μ where the Jacobian G_y is singular.  Holding a fold while a second
+parameter q changes traces a *fold locus*; where two folds of the locus meet
+and vanish (a cusp, the end of a hysteresis loop) q has an extremum along the
+locus.
+
+The fold is defined by the minimally augmented system (Govaerts 2000, §4.2;
+Griewank & Reddien 1984):
+
+    [[G_y, b], [cᵀ, 0]] (v, g) = (0, 1),
+
+whose last unknown g(y, μ, q) vanishes exactly where G_y is singular (b and c
+are approximations of the left and right null vectors, updated after every
+step, which keep the bordered matrix regular near the fold).  Its gradient is
+
+    g_z = −wᵀ (∂G_y/∂z) v,   [[G_y, b], [cᵀ, 0]]ᵀ (w, h) = (0, 1),
+
+and by the symmetry of second derivatives (∂G_y/∂y_k) v = (∂G_y/∂v) e_k, so
+the whole row (g_y, g_μ, g_q) is −wᵀ times the directional derivative of the
+analytic Jacobian [G_y, G_μ, G_q] along v — one central difference of two
+Jacobian evaluations.  The locus is then followed by pseudo-arclength
+continuation (Keller) of the N + 1 equations G = 0, g = 0 in the N + 2
+unknowns (y, μ, q), with the arclength condition as the last row.
+
+Two kinds of fold are put in this form by the caller:
+
+- a turning point of the parameter p of F(x, p, q) = 0: y = x, μ = p, G = F;
+- an extremum of a functional m(x, p, q) along the curve F(x, p, q) = 0
+  (dm/ds = 0): y = (x, p), μ a level, G = (F, m − μ).  A curve of G = 0 in μ
+  is the curve of F = 0 parametrised by its value of m, so a turning point of
+  G in μ is a point of the curve where dm/ds = 0 (and G_y =
+  [[F_x, F_p], [m_x, m_p]] is singular there, with the curve's tangent as its
+  null vector).
+
+Jacobians are "band plus borders" (:class:`BorderedBand`): a banded block
+(LAPACK storage, the chute's box scheme) with k dense rows and columns.  The
+augmented systems add borders to it; they are solved by a sparse LU of the
+assembled matrix, whose pattern is the band plus the borders, because the
+band itself is singular at the solution and block elimination through it
+would lose accuracy there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import banded
+
+FOLD_DEFAULTS = {
+    "ds": 0.05,
+    "ds_min": 1e-6,
+    "ds_max": 0.2,
+    "max_steps": 400,
+    "tol": 1e-10,
+    "corrector_maxiter": 8,
+    "target_iterations": 3,
+    "max_turn_deg": 25.0,
+    "event_tol": 1e-10,
+    "mu_weight": 1.0,
+    "q_weight": 1.0,
+    "difference_step": 1e-6,
+}
+
+
+# ---------------------------------------------------------------------------
+# Band plus borders
+# ---------------------------------------------------------------------------
+
+class BorderedBand:
+    """The matrix [[A, C], [R, D]]: A banded (n×n, LAPACK band storage ``ab``),
+    C (n×k), R (k×n), D (k×k) dense."""
+
+    def __init__(self, ab, lower, upper, cols=None, rows=None, corner=None):
+        self.ab = np.asarray(ab, dtype=float)
+        self.lower, self.upper = int(lower), int(upper)
+        self.n_band = self.ab.shape[1]
+        n = self.n_band
+        self.cols = np.zeros((n, 0)) if cols is None else np.asarray(cols, dtype=float).reshape(n, -1)
+        k = self.cols.shape[1]
+        self.rows = np.zeros((k, n)) if rows is None else np.asarray(rows, dtype=float).reshape(k, n)
+        self.corner = np.zeros((k, k)) if corner is None else np.asarray(corner, dtype=float).reshape(k, k)
+
+    @property
+    def k(self):
+        return self.cols.shape[1]
+
+    @property
+    def size(self):
+        return self.n_band + self.k
+
+    def extend(self, cols, rows, corner):
+        """[[M, cols], [rows, corner]]: this matrix with j more border columns and rows."""
+        n = self.n_band
+        cols = np.asarray(cols, dtype=float).reshape(self.size, -1)
+        j = cols.shape[1]
+        rows = np.asarray(rows, dtype=float).reshape(j, self.size)
+        corner = np.asarray(corner, dtype=float).reshape(j, j)
+        D = np.block([[self.corner, cols[n:]], [rows[:, n:], corner]])
+        return BorderedBand(self.ab, self.lower, self.upper, np.hstack([self.cols, cols[:n]]),
+                            np.vstack([self.rows, rows[:, :n]]), D)
+
+    def matvec(self, z):
+        n = self.n_band
+        out = np.empty(self.size)
+        out[:n] = banded.matvec(self.ab, self.lower, self.upper, z[:n]) + self.cols @ z[n:]
+        out[n:] = self.rows @ z[:n] + self.corner @ z[n:]
+        return out
+
+    def rmatvec(self, z):
+        """Mᵀ z."""
+        n = self.n_band
+        out = np.empty(self.size)
+        out[:n] = _band_rmatvec(self.ab, self.lower, self.upper, z[:n]) + self.rows.T @ z[n:]
+        out[n:] = self.cols.T @ z[:n] + self.corner.T @ z[n:]
+        return out
+
+    def dense(self):
+        """The assembled matrix (for tests and tiny problems)."""
+        M = np.zeros((self.size, self.size))
+        r, c, v = _band_entries(self.ab, self.lower, self.upper)
+        M[r, c] = v
+        n = self.n_band
+        M[:n, n:] = self.cols
+        M[n:, :n] = self.rows
+        M[n:, n:] = self.corner
+        return M
+
+    def factor(self):
+        return _SparseLU(self)
+
+
+def _band_entries(ab, lower, upper):
+    """(row, column, value) of every stored entry of a band matrix."""
+    n = ab.shape[1]
+    rows, cols, vals = [], [], []
+    for k in range(ab.shape[0]):
+        off = upper - k  # band row k holds A[i, i + off]
+        j = np.arange(max(off, 0), n + min(off, 0))
+        rows.append(j - off)
+        cols.append(j)
+        vals.append(ab[k, j])
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+def _band_rmatvec(ab, lower, upper, x):
+    """Aᵀ x for A in band storage."""
+    n = ab.shape[1]
+    y = np.zeros(n)
+    for k in range(ab.shape[0]):
+        off = upper - k
+        if abs(off) >= n:
+            continue
+        if off >= 0:  # A[i, i + off] contributes A[i, j] x_i to y_j, j = i + off
+            y[off:] += ab[k, off:] * x[: n - off]
+        else:
+            y[: n + off] += ab[k, : n + off] * x[-off:]
+    return y
+
+
+class _SparseLU:
+    """Sparse LU of an assembled :class:`BorderedBand` (solves with it and its transpose)."""
+
+    def __init__(self, M: BorderedBand):
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        r, c, v = _band_entries(M.ab, M.lower, M.upper)
+        n, k = M.n_band, M.k
+        if k:
+            br, bc = np.meshgrid(np.arange(n), np.arange(n, n + k), indexing="ij")  # the border columns
+            rr, rc = np.meshgrid(np.arange(n, n + k), np.arange(n), indexing="ij")  # the border rows
+            cr, cc = np.meshgrid(np.arange(n, n + k), np.arange(n, n + k), indexing="ij")
+            r = np.concatenate([r, br.ravel(), rr.ravel(), cr.ravel()])
+            c = np.concatenate([c, bc.ravel(), rc.ravel(), cc.ravel()])
+            v = np.concatenate([v, M.cols.ravel(), M.rows.ravel(), M.corner.ravel()])
+        A = sp.csc_matrix((v, (r, c)), shape=(M.size, M.size))
+        try:
+            self.lu = splu(A, permc_spec="NATURAL")
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise np.linalg.LinAlgError(str(exc)) from None
+
+    def solve(self, rhs, transpose=False):
+        return self.lu.solve(np.asarray(rhs, dtype=float), trans="T" if transpose else "N")
+
+
+# ---------------------------------------------------------------------------
+# The fold condition
+# ---------------------------------------------------------------------------
+
+@dataclass
+class FoldCondition:
+    """g and its gradient at (y, μ, q) for the borders b, c; v, w the null vector approximations."""
+
+    g: float
+    g_y: np.ndarray
+    g_mu: float
+    g_q: float
+    v: np.ndarray
+    w: np.ndarray
+
+
+def _unit(a):
+    a = np.asarray(a, dtype=float)
+    return a / np.linalg.norm(a)
+
+
+def fold_condition(problem, y, mu, q, b, c, jac=None, step=FOLD_DEFAULTS["difference_step"]):
+    """The minimally augmented fold condition g(y, μ, q) and its gradient (see the module docstring)."""
+    if jac is None:
+        jac = problem.evaluate(y, mu, q)
+    _, Gy, _, _ = jac
+    N = Gy.size
+    e = np.zeros(N + 1)
+    e[-1] = 1.0
+    M = Gy.extend(b, c, [[0.0]]).factor()
+    vg = M.solve(e)
+    wh = M.solve(e, transpose=True)
+    v, g, w = vg[:N], float(vg[N]), wh[:N]
+    eps = step * (1.0 + np.max(np.abs(y))) / max(np.max(np.abs(v)), 1e-300)
+    _, Gp, Gmu_p, Gq_p = problem.evaluate(y + eps * v, mu, q)
+    _, Gm, Gmu_m, Gq_m = problem.evaluate(y - eps * v, mu, q)
+    g_y = -(Gp.rmatvec(w) - Gm.rmatvec(w)) / (2.0 * eps)
+    g_mu = -float(w @ (Gmu_p - Gmu_m)) / (2.0 * eps)
+    g_q = -float(w @ (Gq_p - Gq_m)) / (2.0 * eps)
+    return FoldCondition(g, g_y, g_mu, g_q, v, w)
+
+
+# ---------------------------------------------------------------------------
+# Points, events, the tracer
+# ---------------------------------------------------------------------------
+
+@dataclass
+class FoldPoint:
+    """One converged point of a fold locus."""
+
+    y: np.ndarray
+    mu: float
+    q: float
+    tangent: np.ndarray  # (ẏ, μ̇, q̇), unit in the weighted norm
+    s: float
+    b: np.ndarray
+    c: np.ndarray
+    values: dict = field(default_factory=dict)
+    iterations: int = 0
+    kind: str = "regular"  # "start", "cusp" (an extremum of q), "boundary"
+
+    @property
+    def slope_q(self):
+        return float(self.tangent[-1])
+
+
+@dataclass
+class FoldTrace:
+    points: list
+    cusps: list  # FoldPoints where q has an extremum along the locus
+    stop_reason: str
+
+
+class FoldContinuation:
+    """Follow a fold of G(y, μ, q) = 0 in q by pseudo-arclength; see the module docstring.
+
+    The problem supplies ``evaluate(y, μ, q)`` → (G, G_y as :class:`BorderedBand`,
+    G_μ, G_q), and optionally ``weights(y, μ, q)`` (arclength weights of y,
+    default 1/N each) and ``values(y, μ, q)`` (named scalars recorded with
+    each point and usable as bounds).
+    """
+
+    def __init__(self, problem, **options):
+        self.problem = problem
+        self.opts = {**FOLD_DEFAULTS, **options}
+
+    # --- pieces ---------------------------------------------------------------
+    def _weights(self, y, mu, q):
+        wy = self.problem.weights(y, mu, q) if hasattr(self.problem, "weights") else np.full(y.size, 1.0 / y.size)
+        return np.concatenate([wy, [self.opts["mu_weight"], self.opts["q_weight"]]])
+
+    def _values(self, y, mu, q):
+        out = {"mu": float(mu), "q": float(q)}
+        if hasattr(self.problem, "values"):
+            out.update(self.problem.values(y, mu, q))
+        return out
+
+    def _system(self, y, mu, q, b, c, border_row):
+        """(residual (G, g), Jacobian with the extra row ``border_row``, fold condition)."""
+        jac = self.problem.evaluate(y, mu, q)
+        G, Gy, Gmu, Gq = jac
+        fc = fold_condition(self.problem, y, mu, q, b, c, jac, self.opts["difference_step"])
+        N = Gy.size
+        cols = np.column_stack([Gmu, Gq])
+        rows = np.vstack([np.concatenate([fc.g_y, [fc.g_mu, fc.g_q]]), border_row])
+        K = Gy.extend(cols, rows[:, :N], rows[:, N:])
+        return np.concatenate([G, [fc.g]]), K, fc
+
+    def _unit_tangent(self, t, w, ref=None):
+        t = t / np.sqrt(np.sum(w * t * t))
+        if ref is not None and np.sum(w * t * ref) < 0:
+            t = -t
+        return t
+
+    def tangent(self, y, mu, q, b, c, ref=None):
+        """Unit tangent of the locus at a point; ``ref`` the previous tangent (border and orientation);
+        without it, the direction of increasing q."""
+        N = y.size
+        w = self._weights(y, mu, q)
+        row = np.zeros(N + 2)
+        if ref is None:
+            row[-1] = 1.0
+        else:
+            row = w * ref
+        _, K, _ = self._system(y, mu, q, b, c, row)
+        rhs = np.zeros(N + 2)
+        rhs[-1] = 1.0
+        return self._unit_tangent(K.factor().solve(rhs), w, ref)
+
+    def refine(self, y, mu, q, b=None, c=None, maxiter=20):
+        """Newton on G = 0, g = 0 at fixed q, from an approximate fold (y, μ).
+
+        ``c`` is an approximation of the null vector of G_y (for a fold found
+        by tracing: the tangent of the curve there); b defaults to c.  Both
+        are first improved by two bordered solves.  Returns (y, μ, b, c) or
+        raises numpy.linalg.LinAlgError when Newton does not converge.
+        """
+        y = np.array(y, dtype=float)
+        c = _unit(c)
+        b = c.copy() if b is None else _unit(b)
+        for _ in range(2):
+            fc = fold_condition(self.problem, y, mu, q, b, c, step=self.opts["difference_step"])
+            b, c = _unit(fc.w), _unit(fc.v)
+        N = y.size
+        for it in range(maxiter):
+            G, Gy, Gmu, _ = jac = self.problem.evaluate(y, mu, q)
+            fc = fold_condition(self.problem, y, mu, q, b, c, jac, self.opts["difference_step"])
+            if it > 0 and max(np.max(np.abs(G)), abs(fc.g)) <= self.opts["tol"]:
+                return y, float(mu), _unit(fc.w), _unit(fc.v)
+            K = Gy.extend(Gmu[:, None], fc.g_y[None, :], [[fc.g_mu]])
+            d = K.factor().solve(-np.concatenate([G, [fc.g]]))
+            if not np.all(np.isfinite(d)):
+                break
+            y, mu = y + d[:N], mu + d[N]
+            b, c = _unit(fc.w), _unit(fc.v)
+        raise np.linalg.LinAlgError("the fold did not converge at the starting parameter")
+
+    def correct(self, pt: FoldPoint, ds):
+        """Newton on (G, g, arclength) from the predictor; a new FoldPoint or None."""
+        opts = self.opts
+        N = pt.y.size
+        w = self._weights(pt.y, pt.mu, pt.q)
+        z0 = np.concatenate([pt.y, [pt.mu, pt.q]])
+        z = z0 + ds * pt.tangent
+        row = w * pt.tangent
+        b, c = pt.b, pt.c
+        K = fc = None
+        for it in range(opts["corrector_maxiter"] + 1):
+            try:
+                with np.errstate(all="ignore"):
+                    E, K, fc = self._system(z[:N], z[N], z[N + 1], b, c, row)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                return None
+            arc = float(np.sum(row * (z - z0))) - ds
+            if not np.all(np.isfinite(E)):
+                return None
+            if it > 0 and np.max(np.abs(E)) <= opts["tol"] and abs(arc) <= opts["tol"]:
+                break
+            if it == opts["corrector_maxiter"]:
+                return None
+            try:
+                dz = K.factor().solve(-np.concatenate([E, [arc]]))
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(dz)):
+                return None
+            z = z + dz
+        rhs = np.zeros(N + 2)
+        rhs[-1] = 1.0
+        try:
+            t = self._unit_tangent(K.factor().solve(rhs), w, pt.tangent)
+        except np.linalg.LinAlgError:
+            return None
+        y, mu, q = z[:N], float(z[N]), float(z[N + 1])
+        return FoldPoint(y, mu, q, t, pt.s + ds, _unit(fc.w), _unit(fc.v), self._values(y, mu, q), it)
+
+    def start(self, y, mu, q, b, c, direction=+1):
+        """The first point of a locus at a converged fold (y, μ, q), heading towards ±q."""
+        t = self.tangent(y, mu, q, b, c)
+        if direction * t[-1] < 0:
+            t = -t
+        return FoldPoint(np.asarray(y, dtype=float), float(mu), float(q), t, 0.0, b, c, self._values(y, mu, q),
+                         0, "start")
+
+    # --- the loop -------------------------------------------------------------
+    def trace(self, first: FoldPoint, bounds=None, stop=None, progress=None) -> FoldTrace:
+        """Follow the locus from ``first`` along its tangent.
+
+        ``bounds`` = {name: (lo, hi)} of entries of the points' ``values``
+        (``"q"``, ``"mu"`` and the problem's): the locus ends where it leaves
+        one, the crossing located.  ``stop(point)`` → reason or None.  Cusps
+        (extrema of q along the locus) are located and kept as points.
+        """
+        opts = self.opts
+        bounds = bounds or {}
+        pt, points, cusps = first, [first], []
+        ds = opts["ds"]
+        cos_max = np.cos(np.radians(opts["max_turn_deg"]))
+        reason = "maximum number of steps"
+        for _ in range(opts["max_steps"]):
+            new = self.correct(pt, ds)
+            if new is not None:
+                w = self._weights(pt.y, pt.mu, pt.q)
+                if float(np.sum(w * new.tangent * pt.tangent)) < cos_max:
+                    new = None  # turned too sharply: probably a jump to another locus
+            if new is None:
+                ds *= 0.5
+                if ds < opts["ds_min"]:
+                    reason = "step collapse (the corrector failed at ever smaller steps)"
+                    break
+                continue
+            out = [(name, lo, hi) for name, (lo, hi) in bounds.items() if not lo <= new.values[name] <= hi]
+            if out:
+                name, lo, hi = out[0]
+                edge = hi if new.values[name] > hi else lo
+                end = self._root(pt, new, lambda p: p.values[name] - edge, 1e-12, ftol=1e-12 * (1 + abs(edge)))
+                if end is not None:
+                    end.kind = "boundary"
+                    points.append(end)
+                reason = f"left the range of {name}"
+                break
+            if pt.slope_q * new.slope_q < 0:
+                cusp = self._root(pt, new, lambda p: p.slope_q, opts["event_tol"])
+                if cusp is not None:
+                    cusp.kind = "cusp"
+                    cusps.append(cusp)
+                    if pt.s < cusp.s < new.s:
+                        points.append(cusp)
+            points.append(new)
+            if progress is not None:
+                progress(new)
+            why = stop(new) if stop is not None else None
+            if why:
+                reason = why
+                break
+            pt = new
+            if new.iterations <= opts["target_iterations"] - 1:
+                ds = min(ds * 1.5, opts["ds_max"])
+            elif new.iterations > opts["target_iterations"] + 1:
+                ds = max(ds * 0.6, opts["ds_min"])
+        points.sort(key=lambda p: p.s)
+        return FoldTrace(points, cusps, reason)
+
+    def _root(self, left: FoldPoint, right: FoldPoint, fn, tol, ftol=0.0):
+        """Illinois secant in arclength for fn(point) = 0 between two points of the locus."""
+        a, b = 0.0, right.s - left.s
+        fa, fb = fn(left), fn(right)
+        best, side = None, 0
+        for _ in range(60):
+            if b - a < tol:
+                break
+            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+            if not (a < c < b):
+                c = 0.5 * (a + b)
+            pt = self.correct(left, c)
+            if pt is None:
+                break
+            fc = fn(pt)
+            best = pt
+            if abs(fc) <= ftol:
+                break
+            if np.sign(fc) == np.sign(fa):
+                a, fa = c, fc
+                if side == -1:
+                    fb *= 0.5
+                side = -1
+            else:
+                b, fb = c, fc
+                if side == 1:
+                    fa *= 0.5
+                side = 1
+        return best
+
+
+def trace_both_ways(cont: FoldContinuation, y, mu, q, b, c, bounds=None, stop=None, progress=None):
+    """A locus through a converged fold, followed towards −q and +q and joined (arclength from the start,
+    negative on the −q side).  Returns (points, cusps, (reason at the −q end, reason at the +q end))."""
+    up = cont.trace(cont.start(y, mu, q, b, c, +1), bounds, stop, progress)
+    down = cont.trace(cont.start(y, mu, q, b, c, -1), bounds, stop, progress)
+
+    def flipped(p):
+        return FoldPoint(p.y, p.mu, p.q, -p.tangent, -p.s, p.b, p.c, p.values, p.iterations, p.kind)
+
+    points = [flipped(p) for p in reversed(down.points[1:])] + up.points
+    cusps = [flipped(p) for p in down.cusps] + up.cusps
+    return points, sorted(cusps, key=lambda p: p.s), (down.stop_reason, up.stop_reason)
