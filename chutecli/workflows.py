@@ -37,7 +37,8 @@ from .case import H_OVER_D_RANGE, Case, parse_theta_values
 from .errors import ArgumentError, ArgumentTypeError, SolverError
 
 __all__ = ["sweep", "profiles", "states", "compare", "fit", "transient", "SweepResult", "ProfilesResult",
-           "StatesResult", "CompareResult", "FitResult", "TransientResult", "study", "StudyResult", "Step"]
+           "StatesResult", "CompareResult", "FitResult", "TransientResult", "study", "StudyResult", "Step", "map",
+           "MapResult"]
 
 
 # ---------------------------------------------------------------------------
@@ -915,7 +916,7 @@ def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, in
         _positive_int("transient", "cells", cells, *TRANSIENT_LIMITS["cells"])
     for name, value, allowed in (("entry", entry, ENTRY_CONDITIONS), ("initial", initial, INITIAL_CONDITIONS)):
         if value is not None and value not in allowed:
-            raise ArgumentError(f"transient: {name}: must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+            raise ArgumentError(f"transient: {name}: must be one of {', '.join(repr(a) for a in allowed)}, got {value!r}")
     if feed is not None and not isinstance(feed, str):
         raise ArgumentTypeError(f"transient: feed: expected a string 'TIME:FEED, ...', got {type(feed).__name__}")
     try:
@@ -998,3 +999,221 @@ def study(study_file, out, jobs: int = 1, scheduler=None, resume: bool = False, 
     counts = run_study(spec, Path(out), jobs=jobs, scheduler=_scheduler("study", scheduler, spec.case),
                        resume=resume, progress=_reporter(progress))
     return StudyResult(folder=Path(out), **counts)
+
+
+# ---------------------------------------------------------------------------
+# chute map
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class MapResult:
+    """Fold loci continued in a second parameter, their cusps, and the stable-state regions (``chute map``).
+
+    Attributes
+    ----------
+    case : Case
+    parameter : str
+        ``"theta"`` or the second parameter varied at fixed θ (specularity, e_w, Fr, alpha).
+    q_range : (float, float)
+        Its range (degrees for θ).
+    theta_deg_fixed : float or None
+        The inclination when the second parameter is not θ.
+    hd_range, grid_points
+        As for :func:`sweep`.
+    map, cusps, regions, check : DataFrame
+        map.csv, cusps.csv, regions.csv and (with ``check``) check.csv.
+    loci_summary : list of dict
+        Per locus: its start, number of points and why each end stopped.
+    skipped : list of dict
+        Folds of the starting sweeps found to lie on a locus already traced.
+    start_values : tuple
+        The parameter values of the starting sweeps.
+    sweeps : tuple of chutecli.tracing.InclinationResult
+        The starting (and check) sweeps.
+    seconds : float
+    """
+
+    case: Case
+    parameter: str
+    q_range: tuple
+    theta_deg_fixed: Any
+    hd_range: tuple
+    grid_points: int
+    map: Any
+    cusps: Any
+    regions: Any
+    check: Any
+    loci_summary: list
+    skipped: list
+    start_values: tuple
+    sweeps: tuple
+    seconds: float = 0.0
+
+    def to_files(self, folder, plot: bool = True) -> Path:
+        """Write exactly the files of ``chute map`` (map.csv, cusps.csv, regions.csv, map.json, map.png and,
+        with a check, check.csv) into ``folder``."""
+        from .output.map_files import write_map
+
+        write_map(self, Path(folder), plot=plot)
+        return Path(folder)
+
+    def plot(self):
+        """The (parameter, ṁ*) and (parameter, H/d) planes with the fold loci: a new figure."""
+        from .output.figures import map_figure
+
+        return map_figure(self)
+
+
+#: Second parameters of `chute map --vary` (θ is the default).
+MAP_PARAMETERS = ("theta", "specularity", "e_w", "Fr", "alpha")
+
+
+def _map_range(function, name, value, lo_limit, hi_limit):
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ArgumentTypeError(f"{function}: {name}: expected (min, max), got {value!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo_limit <= lo < hi <= hi_limit):
+        raise ArgumentError(f"{function}: {name}: need {lo_limit:g} <= min < max <= {hi_limit:g}; got {value!r}")
+    return lo, hi
+
+
+def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary_range=None, starts: int = 3,
+        check: int = 0, grid_points=None, jobs: int = 1, progress=False, scheduler=None) -> MapResult:
+    """Continue the folds of the ṁ*–m_T* curves in θ (or in a base/material parameter) (``chute map``).
+
+    Parameters
+    ----------
+    case : Case
+    theta_deg : (float, float), str "14:18", or float
+        With ``vary`` None: the θ range of the map [degrees].  With ``vary``:
+        the fixed inclination (default ``flow.theta_deg``).
+    hd_range : (float, float), optional
+        H/d range; default the case's [sweep] range.
+    vary : str, optional
+        One of specularity, e_w, Fr [dyn/cm²], alpha: continue in it at fixed θ.
+    vary_range : (float, float)
+        Its range (needed with ``vary``).
+    starts : int
+        Number of starting sweeps spread evenly over the range (both ends included when ≥ 2): the folds
+        they locate are continued; a fold already on a traced locus is not traced again.
+    check : int
+        Number of ordinary sweeps across the range whose folds are compared with the map's (check.csv).
+    grid_points, jobs, progress, scheduler
+        As for :func:`sweep`.
+    """
+    import time
+
+    from .analysis import regime_map as rm
+    from .parallel import executor
+
+    t0 = time.perf_counter()
+    case = checked_arguments("map", case)
+    hd = _hd_range("map", hd_range, case)
+    n = _grid("map", case, grid_points)
+    jobs = _positive_int("map", "jobs", jobs)
+    starts = _positive_int("map", "starts", starts, 1, 50)
+    check = _positive_int("map", "check", check, 0, 200)
+    note = _reporter(progress)
+    if vary is None or vary == "theta":
+        parameter, fixed = "theta", None
+        if theta_deg is None:
+            raise ArgumentError("map: theta_deg: give the θ range, e.g. (14, 18) or '14:18'")
+        if isinstance(theta_deg, str):
+            parts = theta_deg.split(":")
+            if len(parts) != 2:
+                raise ArgumentError(f"map: theta_deg: expected MIN:MAX, e.g. '14:18'; got {theta_deg!r}")
+            theta_deg = parts
+        q_range = _map_range("map", "theta_deg", theta_deg, 1e-6, 89.999)
+        delta = case.base.wall_friction_angle_deg
+    else:
+        if vary not in MAP_PARAMETERS:
+            raise ArgumentError(f"map: vary: expected one of {', '.join(MAP_PARAMETERS)}, got {vary!r}")
+        if vary_range is None:
+            raise ArgumentError(f"map: vary_range: give the range of {vary}")
+        parameter = vary
+        limits = {"specularity": (0.0, 1.0), "e_w": (0.0, 1.0), "Fr": (1e-12, 1e12), "alpha": (1e-12, 1e6)}[vary]
+        q_range = _map_range("map", "vary_range", vary_range, *limits)
+        fixed = float(case.flow.theta_deg if theta_deg is None else theta_deg)
+        checked_arguments("map", case, theta_deg=fixed)
+        delta = None
+    setup = rm.MapSetup(case, parameter, q_range, hd, n, fixed)
+    qs = [float(v) for v in np.linspace(q_range[0], q_range[1], starts)] if starts > 1 else [0.5 * sum(q_range)]
+    checks = [float(v) for v in np.linspace(q_range[0], q_range[1], check + 2)[1:-1]] if check else []
+    if delta is not None:  # at θ ≤ δ there is no steady flow: nothing to trace
+        qs = [q for q in qs if q > delta] or [max(q_range[1], delta + 1e-3)]
+    label = (lambda q: f"θ = {q:g}°") if parameter == "theta" else (lambda q: f"{parameter} = {q:g}")
+
+    with executor(jobs, _scheduler("map", scheduler, case)) as ex:
+        sweeps = {}
+        todo = qs + [q for q in checks if q not in qs]
+        note(Step(f"map {case.name}: sweeping {len(todo)} values ({', '.join(label(q) for q in todo)})", 0,
+                  len(todo)))
+        for k, (i, res) in enumerate(ex.map_unordered(rm.initial_sweep, [(setup, q) for q in todo]), start=1):
+            sweeps[todo[i]] = res
+            note(Step(f"map {case.name}: sweep at {label(todo[i])} done: {len(res[1])} folds", k, len(todo)))
+        loci, skipped = [], []
+        conts = {name: setup.continuation(name)[1] for name in ("parameter", "flow_rate", "holdup")}
+        for q in qs:
+            pending = []
+            for st in sweeps[q][1]:
+                on = next((L.index for L in loci if rm.lies_on(setup, L, st, conts[st.name])), None)
+                if on is None:
+                    pending.append(st)
+                else:
+                    skipped.append({"kind": st.kind, "at": q, "H_over_d": float(np.exp(st.p)), "on_locus": on})
+            if not pending:
+                continue
+            note(Step(f"map {case.name}: continuing {len(pending)} folds from {label(q)}", 0, len(pending)))
+            new = []
+            for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in pending]),
+                                       start=1):
+                new.append((i, L))
+                note(Step(f"map {case.name}: locus of the {pending[i].kind} at {label(q)}: {len(L.points)} points, "
+                          f"{len(L.cusps)} cusps", k, len(pending)))
+            for i, L in sorted(new, key=lambda t: t[0]):
+                on = next((K.index for K in loci if rm.lies_on(setup, K, L.start, conts[L.start.name])), None)
+                if on is not None:
+                    skipped.append({"kind": L.start.kind, "at": q, "H_over_d": float(np.exp(L.start.p)),
+                                    "on_locus": on})
+                    continue
+                L.index = len(loci)
+                loci.append(L)
+
+    start_results = {q: sweeps[q][0] for q in sweeps}
+    regions = []
+    for q in sorted(start_results):
+        th = q if parameter == "theta" else fixed
+        regions += rm.region_rows(start_results[q], th, "" if parameter == "theta" else parameter,
+                                  np.nan if parameter == "theta" else q, delta)
+    from .output import map_files as mf
+
+    regions_frame = _frame(regions, mf.REGION_COLUMNS)
+    rows = [r for L in loci for r in rm.locus_rows(setup, L)]
+    _count_stable_states(rows, regions_frame, parameter)
+    cusp_rows = [r for L in loci for r in rm.cusp_rows(setup, L)]
+    check_rows = []
+    for q in checks:
+        check_rows += rm.check_rows(setup, loci, sweeps[q][1], q, conts)
+    summary = [{"locus": L.index, "kind_at_start": L.start.kind, "start": L.start.q,
+                "start_H_over_d": float(np.exp(L.start.p)), "points": len(L.points), "cusps": len(L.cusps),
+                "end_low": L.ends[0], "end_high": L.ends[1], "seconds": L.seconds} for L in loci]
+
+    return MapResult(case=case, parameter=parameter, q_range=q_range, theta_deg_fixed=fixed, hd_range=hd,
+                     grid_points=n, map=_frame(rows, mf.MAP_COLUMNS), cusps=_frame(cusp_rows, mf.CUSP_COLUMNS),
+                     regions=regions_frame, check=_frame(check_rows, mf.CHECK_COLUMNS), loci_summary=summary,
+                     skipped=skipped, start_values=tuple(qs), sweeps=tuple(sweeps[q][0] for q in sorted(sweeps)),
+                     seconds=time.perf_counter() - t0)
+
+
+def _count_stable_states(rows, regions, parameter):
+    """stable_states of the map rows at a swept value: the count next to the fold on its multi-valued side."""
+    xname = "theta_deg" if parameter == "theta" else "parameter_value"
+    for r in rows:
+        if r["point"] != "start":
+            continue
+        here = regions[np.isclose(regions[xname], r[xname], rtol=0, atol=1e-12)]
+        f = r["mdot_star"] * {"mdot_max": 1 - 1e-9, "mdot_min": 1 + 1e-9}.get(r["kind"], 1.0)
+        hit = here[(here["mdot_star_min"] <= f) & (f < here["mdot_star_max"])]
+        if len(hit):
+            r["stable_states"] = int(hit["stable_states"].iloc[0])

@@ -208,3 +208,73 @@ def compare_curves_figure(results, other, labels, title: str | None = None, wind
     ax.legend(handles, names, fontsize=8, loc="upper left")
     fig.suptitle(title or "", fontsize=10)
     return fig
+
+
+# ---------------------------------------------------------------------------
+# chute map: the fold loci in the (θ, ṁ*) and (θ, H/d) planes
+# ---------------------------------------------------------------------------
+
+MAP_KIND_STYLE = {
+    "mdot_max": ("C3", "-", r"$\dot m^*$ maximum"),
+    "mdot_min": ("C0", "-", r"$\dot m^*$ minimum"),
+    "H_over_d_turn": ("C2", "--", "turning point of H/d"),
+    "m_T_turn": ("C4", ":", r"extremum of $m_T^*$"),
+}
+
+
+def _runs(frame):
+    """Consecutive rows of one locus with one kind (a line each)."""
+    for _, locus in frame.sort_values(["locus", "s"]).groupby("locus", sort=True):
+        start = 0
+        kinds = list(locus["kind"])
+        for i in range(1, len(kinds) + 1):
+            if i == len(kinds) or kinds[i] != kinds[start]:
+                yield kinds[start], locus.iloc[max(start - 1, 0):i]
+                start = i
+
+
+def map_figure(result):
+    """(parameter, ṁ*) with the hysteresis regions of the swept values shaded and labelled and the cusps
+    marked, beside (parameter, H/d) with the fold loci."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
+    xname = "theta_deg" if result.parameter == "theta" else "parameter_value"
+    xlabel = r"inclination $\theta$ [deg]" if result.parameter == "theta" else result.parameter
+    regions = result.regions
+    if len(regions):
+        qs = sorted(set(regions[xname]))
+        half = 0.3 * (min(np.diff(qs)) if len(qs) > 1 else 0.2 * (result.q_range[1] - result.q_range[0]))
+        shades = {2: "0.85", 3: "0.7", 4: "0.55"}
+        for _, r in regions.iterrows():
+            n = int(r["stable_states"])
+            if n < 2 or not np.isfinite(r["mdot_star_max"]):
+                continue
+            q = r[xname]
+            ax1.fill_between([q - half, q + half], r["mdot_star_min"], r["mdot_star_max"],
+                             color=shades.get(n, "0.4"), zorder=0, lw=0)
+            ax1.text(q + half, np.sqrt(r["mdot_star_min"] * r["mdot_star_max"]), f"{n}", fontsize=7,
+                     va="center", ha="left", color="0.3")
+    seen = set()
+    for kind, run in _runs(result.map):
+        colour, ls, label = MAP_KIND_STYLE[kind]
+        lab = label if kind not in seen else None
+        seen.add(kind)
+        ax1.plot(run[xname], run["mdot_star"], color=colour, ls=ls, lw=1.4, label=lab)
+        ax2.plot(run[xname], run["H_over_d"], color=colour, ls=ls, lw=1.4, label=lab)
+    cusps = result.cusps
+    if len(cusps):
+        ax1.plot(cusps[xname], cusps["mdot_star"], "k*", ms=9, label="cusp (folds meet)")
+        ax2.plot(cusps[xname], cusps["H_over_d"], "k*", ms=9)
+    starts = result.map[result.map["point"] == "start"]
+    ax1.plot(starts[xname], starts["mdot_star"], "o", mfc="none", mec="k", ms=4, label="fold of a sweep")
+    for ax, name in ((ax1, r"flow rate $\dot m^*$"), (ax2, "depth H/d")):
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(name)
+        ax.set_xlim(*result.q_range)
+        ax.grid(True, alpha=0.3, which="both")
+    ax1.legend(fontsize=8, loc="upper left", framealpha=0.9)
+    ax1.set_title("fold loci; shaded: feeds with ≥ 2 stable states (number) at the swept values", fontsize=9)
+    ax2.set_title("fold loci in depth", fontsize=9)
+    fixed = "" if result.parameter == "theta" else f" at θ = {result.theta_deg_fixed:g}°"
+    fig.suptitle(f"{result.case.name}: regime map{fixed}, N = {result.grid_points}", fontsize=10)
+    return fig

@@ -1,0 +1,361 @@
+"""The regime map: fold loci of the ṁ*–m_T* curves continued in a second parameter (issue 17).
+
+A sweep at one inclination locates the folds of its curves: extrema of ṁ*
+(where a feed past the extreme value must jump), turning points of H/d and
+extrema of m_T* (where branches split).  Each is continued here in the
+second parameter q — the inclination θ, or a base/material constant at fixed
+θ — by :mod:`chutecli.numerics.folds`, not sampled: every point of a locus is
+a fold of the discrete equations to solver tolerance.
+
+Along a locus q may have an extremum: there the two folds of a pair meet and
+vanish (a *cusp*; for ṁ* folds, a hysteresis loop ends), or a curve is born
+or dies as an isola.  These points are located to the continuation's event
+tolerance (1e-10 in arclength) and the locus is followed on through them:
+beyond a cusp of an ṁ* locus its maxima are minima and vice versa.  A locus
+ends where it leaves the q range or the H/d range (the crossing located), ν
+reaches close packing, or the step collapses; why is recorded.
+
+Several starting sweeps (at several θ) are used because a curve that exists
+only over part of the range (at smooth 17°, the dense fast states form
+separate curves with their own fold pairs) is not seen at every θ; a fold of
+a later sweep that lies on a locus already traced is not traced again.
+
+Regions: at each inclination swept, the feed intervals carried by 0, 1, 2, …
+stable states (kinematic-wave stability, :mod:`chutecli.analysis.branches`)
+and the regimes of those states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..numerics.chute_folds import ChuteTwoParameters, DepthTurning, FunctionalExtremum
+from ..numerics.folds import FoldContinuation, FoldPoint, trace_both_ways
+
+KINDS = ("mdot_max", "mdot_min", "H_over_d_turn", "m_T_turn")
+#: Which functional each kind of fold is an extremum of (p = ln H/d for a turning point).
+FUNCTIONAL = {"mdot_max": "flow_rate", "mdot_min": "flow_rate", "H_over_d_turn": "parameter",
+              "m_T_turn": "holdup"}
+MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.2, "max_steps": 400, "event_tol": 1e-10}
+#: A fold of a sweep lies on a traced locus when the locus's crossing of its θ has the same state to this
+#: (:func:`chutecli.tracing.state_distance`; the sweep locates its folds to ~1e-9).
+SAME_FOLD = 1e-5
+
+
+def fold_kind(name: str, extremum: str) -> str:
+    """The map's kind of a located event of a trace (``name`` the functional, ``extremum`` max/min)."""
+    if name == "flow_rate":
+        return "mdot_max" if extremum == "max" else "mdot_min"
+    return "H_over_d_turn" if name == "parameter" else "m_T_turn"
+
+
+@dataclass
+class FoldStart:
+    """A fold located by a sweep: where a locus starts."""
+
+    kind: str
+    q: float  # the second parameter's value at the sweep
+    curve: int
+    x: np.ndarray
+    p: float
+    tangent_x: np.ndarray
+    tangent_p: float
+    values: dict
+
+    @property
+    def name(self):
+        return FUNCTIONAL[self.kind]
+
+
+@dataclass
+class Locus:
+    """One fold locus: its points (numerics.folds.FoldPoint), cusps, and why each end stopped."""
+
+    index: int
+    start: FoldStart
+    points: list
+    cusps: list
+    ends: tuple
+    kinds: list = field(default_factory=list)  # the kind of each point (flips at a cusp of an ṁ* locus)
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class MapSetup:
+    """What every locus of one map shares (picklable: sent to the workers)."""
+
+    case: object
+    parameter: str  # "theta" or a key of numerics.chute_folds.SECOND_PARAMETERS
+    q_range: tuple
+    hd_range: tuple
+    grid_points: int
+    theta_deg: float | None = None  # the fixed inclination when the parameter is not θ
+
+    def flow_case(self, q):
+        """The case at parameter value q (for a sweep there)."""
+        from ..numerics.chute_folds import case_key
+
+        if self.parameter == "theta":
+            return self.case.with_flow(theta_deg=float(q), H_over_d=self.hd_range[0])
+        c = self.case.with_flow(theta_deg=self.theta_deg, H_over_d=self.hd_range[0])
+        return c.replace(**{case_key(self.parameter): float(q)})
+
+    def reference_q(self):
+        """The parameter's value in the case (for θ: the case's inclination)."""
+        from ..numerics.chute_folds import case_value
+
+        return case_value(self.case, self.parameter) if self.parameter != "theta" else self.case.flow.theta_deg
+
+    def chute(self, grid):
+        base = self.case.with_flow(theta_deg=self.theta_deg) if self.parameter != "theta" else self.case
+        return ChuteTwoParameters(base.flow_parameters(), grid, self.case.numerics.lock_smoothing, self.parameter,
+                                  fr_dyn_cm2=base.material.friction_coefficient_dyn_cm2)
+
+    def grid(self):
+        from ..tracing import trace_grid
+
+        return trace_grid(self.case, self.grid_points)
+
+    def continuation(self, name):
+        chute = self.chute(self.grid())
+        problem = DepthTurning(chute) if name == "parameter" else FunctionalExtremum(chute, name)
+        span = self.q_range[1] - self.q_range[0]
+        # q measured in quarters of its range, like ln(H/d) and the (normalised) state
+        return problem, FoldContinuation(problem, **{**MAP_DEFAULTS, "tol": self.case.numerics.tolerance,
+                                                     "q_weight": (4.0 / span) ** 2})
+
+    def bounds(self):
+        return {"q": tuple(self.q_range), "p": (float(np.log(self.hd_range[0])), float(np.log(self.hd_range[1])))}
+
+
+def _y_mu(start: FoldStart):
+    """The fold's unknowns (y, μ) and null-vector guess in the form of its problem."""
+    if start.name == "parameter":
+        return start.x, start.p, start.tangent_x
+    return (np.concatenate([start.x, [start.p]]), float(np.log(start.values[start.name])),
+            np.concatenate([start.tangent_x, [start.tangent_p]]))
+
+
+def initial_sweep(setup: MapSetup, q: float):
+    """Trace the curves at parameter value q: (InclinationResult, [FoldStart]) — a task for the executor."""
+    import time
+
+    from ..numerics.continuation import Continuation
+    from ..numerics.family import ChuteFamily
+    from ..tracing import TRACE_DEFAULTS, analyse, trace_inclination
+
+    t0 = time.perf_counter()
+    case = setup.flow_case(q)
+    trace = trace_inclination(case, case.flow.theta_deg, setup.hd_range, setup.grid_points)
+    cont = Continuation(ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing),
+                        **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
+    result = analyse(trace, cont, case_name=case.name)
+    result.seconds = time.perf_counter() - t0
+    starts = [FoldStart(fold_kind(e.name, e.kind), float(q), k, e.point.x, e.point.p, e.point.tangent_x,
+                        e.point.tangent_p, dict(e.point.values))
+              for k, c in enumerate(trace.curves) for e in c.events]
+    return result, starts
+
+
+def continue_locus(setup: MapSetup, start: FoldStart, index: int = 0) -> Locus:
+    """Continue one fold in the second parameter, both ways — a task for the executor."""
+    import time
+
+    t0 = time.perf_counter()
+    problem, cont = setup.continuation(start.name)
+    y0, mu0, c0 = _y_mu(start)
+    y, mu, b, c = cont.refine(y0, mu0, start.q, c=c0)
+    nu_limit = problem.chute.prm.nu0 - 1e-3
+
+    def stop(pt):
+        return "ν reached close packing ν0" if pt.values["nu_max"] > nu_limit else None
+
+    points, cusps, ends = trace_both_ways(cont, y, mu, start.q, b, c, setup.bounds(), stop)
+    locus = Locus(index, start, points, cusps, ends, point_kinds(start.kind, points), time.perf_counter() - t0)
+    return locus
+
+
+def point_kinds(kind0, points):
+    """The kind of each point: an ṁ* maximum becomes a minimum beyond a cusp (and back at the next)."""
+    i0 = next(i for i, p in enumerate(points) if p.kind == "start")
+    out = [kind0] * len(points)
+    if not kind0.startswith("mdot"):
+        return out
+    flip = {"mdot_max": "mdot_min", "mdot_min": "mdot_max"}
+    k = kind0
+    for i in range(i0 + 1, len(points)):
+        out[i] = k
+        if points[i].kind == "cusp":
+            k = flip[k]
+    k = kind0
+    for i in range(i0 - 1, -1, -1):
+        if points[i].kind == "cusp":
+            k = flip[k]
+        out[i] = k
+    return out
+
+
+def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None):
+    """Every point of the locus at parameter value q (located with the corrector): FoldPoints."""
+    if cont is None:
+        _, cont = setup.continuation(locus.start.name)
+    out = []
+    pts = locus.points
+    at = 1e-9 * max(1.0, abs(q))  # a locus end located on the range boundary, or a start, is there already
+    for a in pts:
+        if abs(a.q - q) < at:
+            out.append(a)
+    for a, b in zip(pts[:-1], pts[1:]):
+        if abs(a.q - q) >= at and abs(b.q - q) >= at and (a.q - q) * (b.q - q) < 0.0:
+            left, right = (a, b) if a.s < b.s else (b, a)
+            if left is not a:  # the −q half was walked the other way: correct from the point walked first
+                left = FoldPoint(left.y, left.mu, left.q, left.tangent, left.s, left.b, left.c, left.values)
+            hit = cont._root(left, right, lambda p: p.q - q, 1e-12, ftol=1e-13 * max(1.0, abs(q)))
+            if hit is not None:
+                out.append(hit)
+    return out
+
+
+def _state_of(point: FoldPoint, name):
+    """(x, p) of a locus point."""
+    if name == "parameter":
+        return point.y, point.mu
+    return point.y[:-1], float(point.y[-1])
+
+
+def lies_on(setup: MapSetup, locus: Locus, start: FoldStart, cont=None) -> bool:
+    """Is the sweep's fold ``start`` a point of this locus?"""
+    from ..tracing import state_distance
+
+    if start.name != locus.start.name:
+        return False
+    for pt in locus_at(setup, locus, start.q, cont):
+        x, p = _state_of(pt, start.name)
+        if abs(p - start.p) < 1e-5 and state_distance(x, start.x) < SAME_FOLD:
+            return True
+    return False
+
+
+# ---------------------------------------------------------------------------
+# Tables
+# ---------------------------------------------------------------------------
+
+def locus_rows(setup: MapSetup, locus: Locus):
+    """map.csv rows of one locus."""
+    rows = []
+    for pt, kind in zip(locus.points, locus.kinds):
+        v = pt.values
+        rows.append({
+            "locus": locus.index, "kind": kind,
+            "theta_deg": pt.q if setup.parameter == "theta" else setup.theta_deg,
+            "parameter": "" if setup.parameter == "theta" else setup.parameter,
+            "parameter_value": pt.q if setup.parameter != "theta" else np.nan,
+            "H_over_d": v["H_over_d"], "m_T_star": v["holdup"], "mdot_star": v["flow_rate"],
+            "stable_states": np.nan, "s": pt.s, "point": pt.kind,
+        })
+    return rows
+
+
+def cusp_rows(setup: MapSetup, locus: Locus):
+    rows = []
+    for c in locus.cusps:
+        i = min(range(len(locus.points)), key=lambda k: abs(locus.points[k].s - c.s))
+        before = locus.kinds[max(i - 1, 0)]
+        after = locus.kinds[min(i + 1, len(locus.points) - 1)]
+        v = c.values
+        rows.append({
+            "locus": locus.index, "kind_before": before, "kind_after": after,
+            "extremum": "max" if _is_max(locus, c) else "min",
+            "theta_deg": c.q if setup.parameter == "theta" else setup.theta_deg,
+            "parameter": "" if setup.parameter == "theta" else setup.parameter,
+            "parameter_value": c.q if setup.parameter != "theta" else np.nan,
+            "H_over_d": v["H_over_d"], "m_T_star": v["holdup"], "mdot_star": v["flow_rate"],
+            "meaning": ("the ṁ* fold pair meets and vanishes: hysteresis ends" if before.startswith("mdot")
+                        else f"two {before} folds meet and vanish"),
+        })
+    return rows
+
+
+def _is_max(locus: Locus, c: FoldPoint) -> bool:
+    """Is q largest at this extremum along the locus (the folds exist below it)?"""
+    near = [p.q for p in locus.points if abs(p.s - c.s) > 0 and abs(p.s - c.s) < 0.5]
+    return bool(near) and c.q >= max(near)
+
+
+def region_rows(result, theta_deg, parameter="", parameter_value=np.nan, delta_deg=None):
+    """regions.csv rows at one swept value: feed intervals with 0, 1, 2, … stable states and their regimes."""
+    base = {"theta_deg": theta_deg, "parameter": parameter, "parameter_value": parameter_value}
+    if delta_deg is not None and theta_deg <= delta_deg:
+        return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0,
+                 "regimes": "none (θ ≤ δ: no steady flow)"}]
+    stable = [b for b in result.branches if b["stable"] and not b["negligible"]]
+    if not stable:
+        return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0, "regimes": "none"}]
+    edges = sorted({0.0} | {b["mdot_star_min"] for b in stable} | {b["mdot_star_max"] for b in stable})
+    rows = []
+    for a, c in zip(edges[:-1], edges[1:]):
+        mid = 0.5 * (a + c)
+        on = [b for b in stable if b["mdot_star_min"] <= mid <= b["mdot_star_max"]]
+        regimes = "; ".join(dict.fromkeys(r for b in on for r in b["regimes"])) or "none"
+        row = {**base, "mdot_star_min": a, "mdot_star_max": c, "stable_states": len(on), "regimes": regimes}
+        if rows and rows[-1]["stable_states"] == len(on) and rows[-1]["regimes"] == regimes:
+            rows[-1]["mdot_star_max"] = c
+        else:
+            rows.append(row)
+    rows.append({**base, "mdot_star_min": edges[-1], "mdot_star_max": np.inf, "stable_states": 0,
+                 "regimes": "none within the H/d range"})
+    return rows
+
+
+#: A sweep's fold and a locus point at the same value are the same fold when their states agree to this
+#: (a loose sieve: the comparison of the fold values is the check).
+MATCH_STATE = 1e-3
+
+
+def _fold_value(name, x_p_values):
+    """The value that defines a fold: H/d at a turning point, else the functional."""
+    p, values = x_p_values
+    return float(np.exp(p)) if name == "parameter" else float(values[name])
+
+
+def check_rows(setup: MapSetup, loci, sweep_starts, q, conts=None):
+    """check.csv rows at one swept value q: each locus point there against the sweep's fold of its kind.
+
+    A locus point with no sweep fold of its functional within :data:`MATCH_STATE` gets an empty
+    sweep_value, and a sweep fold no locus passes an empty map_value: either is a disagreement.
+    """
+    from ..tracing import state_distance
+
+    rows, used = [], set()
+    th = q if setup.parameter == "theta" else setup.theta_deg
+    base = {"theta_deg": th, "parameter": "" if setup.parameter == "theta" else setup.parameter,
+            "parameter_value": np.nan if setup.parameter == "theta" else q}
+    for L in loci:
+        name = L.start.name
+        cont = (conts or {}).get(name)
+        for pt in locus_at(setup, L, q, cont):
+            x, p = _state_of(pt, name)
+            cands = [(state_distance(x, st.x) + abs(p - st.p), j) for j, st in enumerate(sweep_starts)
+                     if st.name == name]
+            d, j = min(cands) if cands else (np.inf, -1)
+            mine = _fold_value(name, (p, pt.values))
+            row = {**base, "locus": L.index, "kind": L.start.kind if name != "flow_rate" else None,
+                   "quantity": "H_over_d" if name == "parameter" else ("mdot_star" if name == "flow_rate"
+                                                                        else "m_T_star"),
+                   "map_value": mine, "sweep_value": np.nan, "relative_difference": np.nan}
+            if d < MATCH_STATE:
+                used.add(j)
+                st = sweep_starts[j]
+                theirs = _fold_value(name, (st.p, st.values))
+                row.update(kind=st.kind, sweep_value=theirs, relative_difference=abs(mine - theirs) / abs(theirs))
+            elif row["kind"] is None:
+                row["kind"] = "mdot_max/min"
+            rows.append(row)
+    for j, st in enumerate(sweep_starts):
+        if j not in used:
+            rows.append({**base, "locus": -1, "kind": st.kind, "quantity": "",
+                         "map_value": np.nan, "sweep_value": _fold_value(st.name, (st.p, st.values)),
+                         "relative_difference": np.nan})
+    return rows

@@ -1,0 +1,177 @@
+"""The chute equations as two-parameter problems for fold continuation (:mod:`chutecli.numerics.folds`).
+
+F(x, p, q) = 0 with p = ln(H/d) and q a second parameter: the inclination θ
+[degrees], or a material/base constant with θ fixed.  Two kinds of fold:
+
+- :class:`DepthTurning`: a turning point of H/d along the curve (y = x, μ = p);
+- :class:`FunctionalExtremum`: an extremum of ṁ* or m_T* along the curve
+  (y = (x, p), G = (F, ln m − μ)), which is where dm/ds = 0; μ = ln m so
+  that the arclength measures ṁ*, which spans three decades over the
+  paper's range, relatively.
+
+F_x and F_p are the discretisation's analytic ones; F_q is a central
+difference in q (it only enters the Newton matrix: the folds found are zeros
+of the exact residual and fold condition).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..model.parameters import FlowParameters
+from . import discretisation as ds
+from .family import ChuteFamily
+from .folds import BorderedBand
+
+#: Second parameters: name → what it is.  ``theta`` is the inclination in degrees.
+SECOND_PARAMETERS = {
+    "theta": "inclination θ [degrees]",
+    "specularity": "specularity coefficient φ′ (docs/model.md §3)",
+    "e_w": "particle–wall restitution e_w",
+    "Fr": "friction coefficient Fr of (2.18) [dyn/cm²]",
+    "alpha": "anisotropy constant α of f2",
+}
+
+#: The case key of each second parameter other than θ.
+CASE_KEYS = {"specularity": "base.specularity", "e_w": "base.wall_restitution",
+             "Fr": "material.friction_coefficient_dyn_cm2", "alpha": "material.anisotropy"}
+
+
+def case_key(name: str) -> str:
+    return CASE_KEYS[name]
+
+
+def case_value(case, name: str) -> float:
+    """The second parameter's value in a case (a chutecli.case.Case)."""
+    section, key = CASE_KEYS[name].split(".")
+    return float(getattr(getattr(case, section), key))
+
+
+def parameters_at(prm: FlowParameters, name: str, q: float, fr_dyn_cm2: float | None = None) -> FlowParameters:
+    """``prm`` with the second parameter ``name`` set to q, as :func:`make_flow_parameters` would form it.
+
+    θ changes fr* = Fr/(ρp g d cos θ) as well; Fr needs the case's value
+    ``fr_dyn_cm2`` to which ``prm.fr_star`` corresponds.
+    """
+    q = float(q)
+    if name == "theta":
+        th = math.radians(q)
+        return dataclasses.replace(prm, theta=th, fr_star=prm.fr_star * math.cos(prm.theta) / math.cos(th))
+    if name == "specularity":
+        return dataclasses.replace(prm, D=q)
+    if name == "e_w":
+        return dataclasses.replace(prm, C=1.0 - q * q)
+    if name == "Fr":
+        return dataclasses.replace(prm, fr_star=prm.fr_star * q / float(fr_dyn_cm2))
+    if name == "alpha":
+        return dataclasses.replace(prm, alpha=q)
+    raise ValueError(f"unknown second parameter {name!r}; expected one of {', '.join(SECOND_PARAMETERS)}")
+
+
+class ChuteTwoParameters:
+    """F(x, p, q) for the chute on one grid: a :class:`ChuteFamily` per value of q."""
+
+    bandwidth = ds.BANDWIDTH
+
+    def __init__(self, prm: FlowParameters, grid: ds.Grid, smoothing: float, name: str,
+                 fr_dyn_cm2: float | None = None, q_step: float = 1e-5):
+        self.prm, self.grid, self.smoothing, self.name = prm, grid, smoothing, name
+        self.fr_dyn_cm2 = fr_dyn_cm2
+        self.q_step = q_step
+        self._cache = {}
+
+    def family(self, q) -> ChuteFamily:
+        q = float(q)
+        fam = self._cache.get(q)
+        if fam is None:
+            if len(self._cache) > 8:
+                self._cache.clear()
+            fam = self._cache[q] = ChuteFamily(parameters_at(self.prm, self.name, q, self.fr_dyn_cm2), self.grid,
+                                               self.smoothing)
+        return fam
+
+    def _h(self, q):
+        return self.q_step * max(1.0, abs(q))
+
+    def jacobian(self, x, p, q):
+        """(F, F_x band, F_p, F_q)."""
+        F, ab, Fp = self.family(q).jacobian(x, p)
+        h = self._h(q)
+        Fq = (self.family(q + h).residual(x, p) - self.family(q - h).residual(x, p)) / (2.0 * h)
+        return F, ab, Fp, Fq
+
+    def functional(self, name, x, p, q):
+        return float(np.real(self.family(q).functionals(x, p)[name]))
+
+    def functional_gradient(self, name, x, p, q, step=1e-30):
+        """(m, m_x, m_p, m_q): complex steps in x (all at once, one row each) and p; a difference in q."""
+        fam = self.family(q)
+        n = x.size
+        X = np.empty((n + 1, n), dtype=complex)
+        X[:] = x
+        X[np.arange(n), np.arange(n)] += 1j * step
+        vals = fam.functionals(X, p)[name]
+        m_x = np.imag(vals[:n]) / step
+        m = float(np.real(vals[n]))
+        m_p = float(np.imag(fam.functionals(x.astype(complex), p + 1j * step)[name])) / step
+        h = self._h(q)
+        m_q = (self.functional(name, x, p, q + h) - self.functional(name, x, p, q - h)) / (2.0 * h)
+        return m, m_x, m_p, m_q
+
+    def values(self, x, p, q):
+        f = self.family(q).functionals(x, p)
+        return {"p": float(p), "H_over_d": float(np.exp(p)), "holdup": float(np.real(f["holdup"])),
+                "flow_rate": float(np.real(f["flow_rate"])),
+                "nu_max": self.family(q).max_volume_fraction(x)}
+
+
+class DepthTurning:
+    """A turning point of H/d along the curve: y = x, μ = p = ln(H/d)."""
+
+    def __init__(self, chute: ChuteTwoParameters):
+        self.chute = chute
+
+    def evaluate(self, y, mu, q):
+        F, ab, Fp, Fq = self.chute.jacobian(y, mu, q)
+        return F, BorderedBand(ab, *self.chute.bandwidth), Fp, Fq
+
+    def weights(self, y, mu, q):
+        return self.chute.family(q).weights(y, mu)
+
+    def values(self, y, mu, q):
+        return self.chute.values(y, mu, q)
+
+    def split(self, y, mu):
+        """(x, p) of a point."""
+        return y, float(mu)
+
+
+class FunctionalExtremum:
+    """An extremum of functional ``name`` (``flow_rate`` = ṁ*, ``holdup`` = m_T*) along the curve:
+    y = (x, p), G = (F, ln m − μ)."""
+
+    def __init__(self, chute: ChuteTwoParameters, name: str):
+        self.chute, self.name = chute, name
+
+    def evaluate(self, y, mu, q):
+        x, p = y[:-1], float(y[-1])
+        F, ab, Fp, Fq = self.chute.jacobian(x, p, q)
+        m, m_x, m_p, m_q = self.chute.functional_gradient(self.name, x, p, q)
+        s = m  # d(ln m) = dm/m
+        G = np.concatenate([F, [np.log(m) - mu]])
+        Gy = BorderedBand(ab, *self.chute.bandwidth, cols=Fp[:, None], rows=m_x[None, :] / s, corner=[[m_p / s]])
+        Gmu = np.zeros(y.size)
+        Gmu[-1] = -1.0
+        return G, Gy, Gmu, np.concatenate([Fq, [m_q / s]])
+
+    def weights(self, y, mu, q):
+        return np.concatenate([self.chute.family(q).weights(y[:-1], y[-1]), [1.0]])
+
+    def values(self, y, mu, q):
+        return self.chute.values(y[:-1], y[-1], q)
+
+    def split(self, y, mu):
+        return y[:-1], float(y[-1])
