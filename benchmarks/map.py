@@ -1,0 +1,59 @@
+"""The regime map against its brute-force alternative, side by side in one process (issue 17).
+
+    python benchmarks/map.py [--theta 14:18] [--grid-points 161] [--step 0.05] [--jobs 2] [--sample K]
+
+Map: ``chutecli.map(case, theta)`` — the fold loci continued in θ.  Brute
+force: ordinary sweeps every ``step`` degrees over the same range, which
+give the folds at those inclinations only (each fold located to the sweep's
+event tolerance, the accuracy of the map's points).  With ``--sample K`` only
+K of the brute-force sweeps are timed and the total is extrapolated (their
+mean times the count), which says so in the output.  Times are wall-clock
+on this machine; the load average is printed with them: only the ratio,
+measured in one process, means anything on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--case", default=str(Path(__file__).resolve().parents[1] / "cases" / "jnj1990-smooth.toml"))
+    ap.add_argument("--theta", default="14:18")
+    ap.add_argument("--grid-points", type=int, default=None)
+    ap.add_argument("--step", type=float, default=0.05)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--sample", type=int, default=0)
+    args = ap.parse_args()
+
+    import chutecli
+    from chutecli.workflows import map as regime_map
+
+    case = chutecli.load_case(args.case)
+    lo, hi = (float(v) for v in args.theta.split(":"))
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    res = regime_map(case, theta_deg=(lo, hi), grid_points=args.grid_points, jobs=args.jobs)
+    t_map = time.perf_counter() - t0
+
+    thetas = np.round(np.arange(lo, hi + 0.5 * args.step, args.step), 10)
+    timed = thetas if not args.sample else thetas[np.linspace(0, len(thetas) - 1, args.sample).astype(int)]
+    t0 = time.perf_counter()
+    chutecli.sweep(case, theta_deg=list(timed), grid_points=args.grid_points, jobs=args.jobs)
+    t_sweeps = (time.perf_counter() - t0) * len(thetas) / len(timed)
+    out = {"map_s": t_map, "brute_force_s": t_sweeps, "brute_force_sweeps": len(thetas),
+           "brute_force_timed": len(timed), "extrapolated": bool(args.sample), "ratio": t_sweeps / t_map,
+           "loci": len(res.loci_summary), "cusps": len(res.cusps), "grid_points": res.grid_points,
+           "loadavg_start": load0, "loadavg_end": os.getloadavg()}
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""The regime map (chutecli.workflows.map, analysis.regime_map, numerics.chute_folds) on the chute.
+
+The map's folds are zeros of the discrete equations plus the fold condition;
+the sweep's are located by its event search along each traced curve.  Both
+on the same grid must agree to far better than 1e-6 wherever a locus passes
+(the sweeps the map runs with ``check`` are ordinary sweeps, independent of
+the loci).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chutecli.case import load_case
+from chutecli.numerics.chute_folds import case_key, parameters_at
+from chutecli.workflows import map as regime_map
+from tests.cli_support import ROUGH, SMOOTH, invoke, plain
+
+
+@pytest.mark.parametrize("name, value", [("theta", 15.7), ("specularity", 0.31), ("e_w", 0.83), ("Fr", 0.7),
+                                         ("alpha", 2.4)])
+def test_second_parameter_changes_the_groups_as_the_case_file_would(name, value):
+    case = load_case(SMOOTH)
+    other = case.with_flow(theta_deg=value) if name == "theta" else case.replace(**{case_key(name): value})
+    assert parameters_at(case.flow_parameters(), name, value, case.material.friction_coefficient_dyn_cm2) == \
+        other.flow_parameters()
+
+
+@pytest.fixture(scope="module")
+def smooth_map():
+    # One start at 15.55°, six ordinary sweeps at 15.16 … 15.94° (none at the start)
+    return regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), hd_range=(2.0, 30.0), starts=1, check=6,
+                      grid_points=41)
+
+
+def test_map_folds_equal_the_sweeps_folds_at_six_inclinations_along_each_locus(smooth_map):
+    chk = smooth_map.check
+    # every fold a check sweep located lies on a locus, and every locus point there has a sweep fold
+    assert (chk["locus"] >= 0).all() and chk["sweep_value"].notna().all()
+    assert len(smooth_map.loci_summary) == 6  # mdot* max/min, H/d turns, m_T* extrema: one fold pair each
+    for locus, rows in chk.groupby("locus"):
+        assert len(set(rows["theta_deg"])) == 6, locus
+        assert rows["relative_difference"].max() < 1e-6, rows
+    assert chk["relative_difference"].max() < 1e-9  # as measured: ≤ 2e-11 (both are converged to 1e-10)
+
+
+def test_map_loci_are_continuous_over_the_range_and_end_at_its_edges(smooth_map):
+    m = smooth_map.map
+    assert set(m["kind"]) == {"mdot_max", "mdot_min", "H_over_d_turn", "m_T_turn"}
+    for row in smooth_map.loci_summary:
+        assert (row["end_low"], row["end_high"]) == ("left the range of q", "left the range of q"), row
+        th = m[m["locus"] == row["locus"]]["theta_deg"]
+        assert th.min() == pytest.approx(15.0, abs=1e-8) and th.max() == pytest.approx(16.1, abs=1e-8)
+    assert smooth_map.cusps.empty  # the pairs persist over 15–16.1° (the first cusp is at 16.46°)
+    # the hysteresis interval at the start: between the mdot* minimum and maximum, 2-3 stable states
+    start = m[m["point"] == "start"].set_index("kind")
+    lo, hi = start.loc["mdot_min", "mdot_star"], start.loc["mdot_max", "mdot_star"]
+    reg = smooth_map.regions
+    reg = reg[np.isclose(reg["theta_deg"], 15.55)]
+    multi = reg[reg["stable_states"] >= 2]
+    assert multi["mdot_star_min"].min() == pytest.approx(lo, rel=1e-12)
+    assert multi["mdot_star_max"].max() == pytest.approx(hi, rel=1e-12)
+    assert start.loc["mdot_max", "stable_states"] == 2 and start.loc["mdot_min", "stable_states"] == 2
+
+
+def test_map_files(smooth_map, tmp_path):
+    import json
+
+    import pandas as pd
+
+    smooth_map.to_files(tmp_path)
+    m = pd.read_csv(tmp_path / "map.csv")
+    assert list(m.columns[:9]) == ["locus", "kind", "theta_deg", "parameter", "parameter_value", "H_over_d",
+                                   "m_T_star", "mdot_star", "stable_states"]
+    assert m["parameter"].isna().all() and m["parameter_value"].isna().all()  # θ is the second parameter
+    meta = json.loads((tmp_path / "map.json").read_text())
+    assert meta["second_parameter"] == "theta" and len(meta["loci"]) == 6
+    assert meta["check_max_relative_difference"] < 1e-6
+    for name in ("cusps.csv", "regions.csv", "check.csv", "map.png"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--theta", "14:18", "--range", "0.2:0.3"], "--range"),
+    (["--vary", "gravity", "--range", "0:1"], "--vary"),
+    (["--vary", "e_w"], "--range"),
+    ([], "--theta"),
+    (["--theta", "18:14"], "--theta"),
+])
+def test_map_bad_options_are_one_line_exit_2(args, needle, tmp_path):
+    res = invoke(["map", SMOOTH, *args, "--out", tmp_path / "m"])
+    assert res.exit_code == 2
+    text = plain(res.output)
+    assert needle in text and "Traceback" not in text
+    assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.slow
+def test_map_command_writes_the_map(tmp_path):
+    res = invoke(["map", SMOOTH, "--theta", "15:15.6", "--hd", "2:30", "-n", "41", "--starts", "1",
+                  "--out", tmp_path / "m", "--jobs", "2"])
+    assert res.exit_code == 0, res.output
+    for name in ("map.csv", "cusps.csv", "regions.csv", "map.json", "map.png"):
+        assert (tmp_path / "m" / name).exists()
+
+
+@pytest.mark.slow
+def test_h_over_d_turning_cusp_is_where_the_fold_pair_is_born():
+    """The cusp of the H/d-turn locus near 16.46° (smooth, N = 41): the pair of turning points exists just
+    above θ_c and not just below, and the cusp is the same located from either side."""
+    from chutecli.analysis import regime_map as rm
+
+    case = load_case(SMOOTH)
+    res = regime_map(case, theta_deg=(16.3, 16.6), hd_range=(2.0, 30.0), starts=2, grid_points=41)
+    cusps = res.cusps[res.cusps["kind_before"] == "H_over_d_turn"]
+    assert len(cusps) >= 1
+    c = cusps.iloc[0]
+    th, A = c["theta_deg"], c["H_over_d"]
+    setup = rm.MapSetup(case, "theta", (16.3, 16.6), (2.0, 30.0), 41)
+    near = []
+    for q in (th - 1e-4, th + 1e-4):
+        _, starts = rm.initial_sweep(setup, q)
+        near.append([np.exp(s.p) for s in starts if s.kind == "H_over_d_turn" and abs(np.exp(s.p) / A - 1) < 0.05])
+    assert near[0] == [] and len(near[1]) == 2
+    # the two turning points straddle the cusp depth, at ~ √(1e-4) relative
+    assert min(near[1]) < A < max(near[1])
+    assert max(near[1]) / min(near[1]) - 1 < 0.05
+
+
+@pytest.mark.slow
+def test_map_in_the_wall_restitution_at_fixed_inclination():
+    res = regime_map(load_case(ROUGH), theta_deg=18.0, vary="e_w", vary_range=(0.8, 0.9), starts=2, check=2,
+                     grid_points=41)
+    assert res.parameter == "e_w" and (res.map["parameter"] == "e_w").all()
+    if len(res.check):
+        assert res.check["relative_difference"].dropna().max() < 1e-6
