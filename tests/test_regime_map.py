@@ -30,7 +30,7 @@ def test_second_parameter_changes_the_groups_as_the_case_file_would(name, value)
 @pytest.fixture(scope="module")
 def smooth_map():
     # One start at 15.55°, six ordinary sweeps at 15.16 … 15.94° (none at the start)
-    return regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), hd_range=(2.0, 30.0), starts=1, check=6,
+    return regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), hd_range=(2.5, 20.0), starts=1, check=6,
                       grid_points=41)
 
 

@@ -197,8 +197,16 @@ def point_kinds(kind0, points):
     return out
 
 
-def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None):
-    """Every point of the locus at parameter value q (located with the corrector): FoldPoints."""
+#: Locating a crossing costs corrector solves: when only crossings near a given depth are wanted, those whose
+#: linear interpolation in ln(H/d) is further than this from it are skipped (loci points are ≤ 0.2 apart).
+NEAR_P = 0.1
+
+
+def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None, near_p=None):
+    """Every point of the locus at parameter value q (located with the corrector): FoldPoints.
+
+    ``near_p``: only those within :data:`NEAR_P` of this ln(H/d) by linear interpolation.
+    """
     if cont is None:
         _, cont = setup.continuation(locus.start.name)
     out = []
@@ -209,6 +217,10 @@ def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None):
             out.append(a)
     for a, b in zip(pts[:-1], pts[1:]):
         if abs(a.q - q) >= at and abs(b.q - q) >= at and (a.q - q) * (b.q - q) < 0.0:
+            if near_p is not None:
+                w = (q - a.q) / (b.q - a.q)
+                if abs(a.values["p"] + w * (b.values["p"] - a.values["p"]) - near_p) > NEAR_P:
+                    continue
             left, right = (a, b) if a.s < b.s else (b, a)
             if left is not a:  # the −q half was walked the other way: correct from the point walked first
                 left = FoldPoint(left.y, left.mu, left.q, left.tangent, left.s, left.b, left.c, left.values)
@@ -231,7 +243,7 @@ def lies_on(setup: MapSetup, locus: Locus, start: FoldStart, cont=None) -> bool:
 
     if start.name != locus.start.name:
         return False
-    for pt in locus_at(setup, locus, start.q, cont):
+    for pt in locus_at(setup, locus, start.q, cont, near_p=start.p):
         x, p = _state_of(pt, start.name)
         if abs(p - start.p) < 1e-5 and state_distance(x, start.x) < SAME_FOLD:
             return True
