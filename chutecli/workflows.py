@@ -1191,7 +1191,7 @@ def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary
     regions_frame = _frame(regions, mf.REGION_COLUMNS)
     rows = [r for L in loci for r in rm.locus_rows(setup, L)]
     _count_stable_states(rows, regions_frame, parameter)
-    cusp_rows = [r for L in loci for r in rm.cusp_rows(setup, L)]
+    cusp_rows = rm.classify_cusps([r for L in loci for r in rm.cusp_rows(setup, L)])
     check_rows = []
     for q in checks:
         check_rows += rm.check_rows(setup, loci, sweeps[q][1], q, conts)

@@ -284,10 +284,16 @@ def cusp_rows(setup: MapSetup, locus: Locus):
             "parameter": "" if setup.parameter == "theta" else setup.parameter,
             "parameter_value": c.q if setup.parameter != "theta" else np.nan,
             "H_over_d": v["H_over_d"], "m_T_star": v["holdup"], "mdot_star": v["flow_rate"],
-            "meaning": ("the ṁ* fold pair meets and vanishes: hysteresis ends" if before.startswith("mdot")
-                        else f"two {before} folds meet and vanish"),
+            "meaning": _meaning(before, _is_max(locus, c), setup.parameter),
         })
     return rows
+
+
+def _meaning(kind, is_max, parameter):
+    side = "above" if is_max else "below"
+    what = "the ṁ* fold pair meets and vanishes (the hysteresis loop ends)" if kind.startswith("mdot") else \
+        f"two {kind} folds meet and vanish"
+    return f"{what}; none of this pair {side} this {'θ' if parameter == 'theta' else parameter}"
 
 
 def _is_max(locus: Locus, c: FoldPoint) -> bool:
@@ -370,4 +376,25 @@ def check_rows(setup: MapSetup, loci, sweep_starts, q, conts=None):
             rows.append({**base, "locus": -1, "kind": st.kind, "quantity": "",
                          "map_value": np.nan, "sweep_value": _fold_value(st.name, (st.p, st.values)),
                          "relative_difference": np.nan})
+    return rows
+
+
+#: Two extrema of the parameter on loci of different kinds at the same (q, H/d) to this relative
+#: tolerance are one point (each is located to ~1e-10).
+SAME_POINT = 1e-6
+
+
+def classify_cusps(rows):
+    """Tell cusps from singular points, in place: where loci of *different* kinds (turning points of H/d,
+    extrema of ṁ* and of m_T*) all have their extremum of the parameter at one point, the curve itself is
+    singular there — an isola is born or dies, or two curves touch and reconnect — and no fold pair of one
+    kind merely meets and vanishes.  Sets ``meaning`` accordingly."""
+    key = "parameter_value" if rows and rows[0]["parameter"] else "theta_deg"
+    for r in rows:
+        same = [o for o in rows if abs(o[key] - r[key]) <= SAME_POINT * max(1.0, abs(r[key]))
+                and abs(o["H_over_d"] / r["H_over_d"] - 1.0) <= SAME_POINT]
+        kinds = {o["kind_before"].replace("mdot_max", "mdot").replace("mdot_min", "mdot") for o in same}
+        if len(kinds) > 1:
+            r["meaning"] = ("singular point of the curves (loci of every kind meet): an isola is born or dies, "
+                            "or curves split and rejoin")
     return rows
