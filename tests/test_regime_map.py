@@ -59,8 +59,10 @@ def test_map_loci_are_continuous_over_the_range_and_end_at_its_edges(smooth_map)
     reg = smooth_map.regions
     reg = reg[np.isclose(reg["theta_deg"], 15.55)]
     multi = reg[reg["stable_states"] >= 2]
-    assert multi["mdot_star_min"].min() == pytest.approx(lo, rel=1e-12)
-    assert multi["mdot_star_max"].max() == pytest.approx(hi, rel=1e-12)
+    # the regions come from the sweep's own extrema (located to 1e-9 in arclength), the map's from
+    # Newton on the fold system: they agree to ~1e-11 (7e-12 measured)
+    assert multi["mdot_star_min"].min() == pytest.approx(lo, rel=1e-9)
+    assert multi["mdot_star_max"].max() == pytest.approx(hi, rel=1e-9)
     assert start.loc["mdot_max", "stable_states"] == 2 and start.loc["mdot_min", "stable_states"] == 2
 
 
