@@ -132,8 +132,9 @@ def test_h_over_d_turning_cusp_is_where_the_fold_pair_is_born():
 
 @pytest.mark.slow
 def test_map_in_the_wall_restitution_at_fixed_inclination():
-    res = regime_map(load_case(ROUGH), theta_deg=18.0, vary="e_w", vary_range=(0.8, 0.9), starts=2, check=2,
+    res = regime_map(load_case(ROUGH), theta_deg=18.0, vary="e_w", vary_range=(0.7, 0.8), starts=1, check=2,
                      grid_points=41)
     assert res.parameter == "e_w" and (res.map["parameter"] == "e_w").all()
-    if len(res.check):
-        assert res.check["relative_difference"].dropna().max() < 1e-6
+    assert (res.map["theta_deg"] == 18.0).all()
+    matched = res.check["relative_difference"].dropna()
+    assert len(matched) >= 4 and matched.max() < 1e-6
