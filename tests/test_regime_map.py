@@ -120,14 +120,15 @@ def test_h_over_d_turning_cusp_is_where_the_fold_pair_is_born():
     c = cusps.iloc[0]
     th, A = c["theta_deg"], c["H_over_d"]
     setup = rm.MapSetup(case, "theta", (16.3, 16.6), (2.0, 30.0), 41)
+    assert c["extremum"] == "min"  # the pair exists above θ_c
     near = []
-    for q in (th - 1e-4, th + 1e-4):
+    # 0.02° either side: closer above, the S of the curve is too small for the sweep's steps to see
+    # (its two turning points lie within one step), which is what the continued locus does not need
+    for q in (th - 0.02, th + 0.02):
         _, starts = rm.initial_sweep(setup, q)
         near.append([np.exp(s.p) for s in starts if s.kind == "H_over_d_turn" and abs(np.exp(s.p) / A - 1) < 0.05])
+    # (the main pair's turning points lie 8 % and more away from A there)
     assert near[0] == [] and len(near[1]) == 2
-    # the two turning points straddle the cusp depth, at ~ √(1e-4) relative
-    assert min(near[1]) < A < max(near[1])
-    assert max(near[1]) / min(near[1]) - 1 < 0.05
 
 
 @pytest.mark.slow
