@@ -1,4 +1,4 @@
-"""Grid convergence of the banded Newton solver, and agreement with shooting.
+"""Grid convergence of the banded Newton solver (on both backends), and agreement with shooting.
 
 The box scheme (chutecli/numerics/discretisation.py) is second order, with
 the locking kink integrated exactly per cell.  Each study converges one
@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import chutecli
+from chutecli.case import apply_overrides
 from chutecli.numerics import shooting
 
 GRIDS = (41, 81, 161, 321)
@@ -20,6 +21,8 @@ EXPECTED_ORDER = 2.0
 
 
 def refinement(case, theta, hd, grids, start="loose"):
+    """Plain n-point solves (numerics.richardson = false): the order of the box scheme itself."""
+    case = apply_overrides(case, ["numerics.richardson=false"])
     sols = [chutecli.solve(case, theta_deg=theta, H_over_d=hd, start=start, grid_points=grids[0])]
     for n in grids[1:]:
         sols.append(chutecli.solve(case, theta_deg=theta, H_over_d=hd, grid_points=n, initial=sols[-1]))
@@ -53,7 +56,7 @@ def report(label, grids, sols):
         ("rough", 19.0, 10.0, "loose"),   # the loose, collisional one of three solutions
     ],
 )
-def test_second_order_grid_convergence(which, theta, hd, start, smooth_case, rough_case):
+def test_second_order_grid_convergence(which, theta, hd, start, smooth_case, rough_case, backend):
     case = smooth_case if which == "smooth" else rough_case
     sols = refinement(case, theta, hd, GRIDS, start)
     # Same solution on every grid: ln T*(1) converges, it does not jump.
