@@ -10,7 +10,7 @@ Layout: :mod:`._app` holds the one Typer ``app``, the mapping of errors to
 exit codes and the console streams; :mod:`.options` the options shared by
 several commands; :mod:`._common` loading a case, the output folder, one-line
 failures and progress lines; one module per command (``solve``, ``sweep``,
-``profiles``, ``compare``, ``fit``, ``study``, ``transient``).
+``profiles``, ``compare``, ``fit``, ``study``, ``transient``, ``map``).
 
 Adding a command ``chute NAME``:
 
@@ -40,6 +40,7 @@ from . import compare  # noqa: F401  isort: skip
 from . import fit  # noqa: F401  isort: skip
 from . import study  # noqa: F401  isort: skip
 from . import transient  # noqa: F401  isort: skip
+from . import map  # noqa: F401  isort: skip
 from ._app import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_IO, EXIT_NOT_CONVERGED, EXIT_WORKER, app,
                    main)
 from ._common import GRID_ERROR_WARN, _first_run_hint  # noqa: F401  (tests call chutecli.cli._first_run_hint)
