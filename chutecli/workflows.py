@@ -37,7 +37,7 @@ from .api import checked_arguments, solve
 from .case import H_OVER_D_RANGE, Case, parse_theta_values
 from .errors import ArgumentError, ArgumentTypeError, SolverError
 
-__all__ = ["sweep", "profiles", "states", "compare", "fit", "transient", "SweepResult", "ProfilesResult",
+__all__ = ["steady", "SteadyResult", "sweep", "profiles", "states", "compare", "fit", "transient", "SweepResult", "ProfilesResult",
            "StatesResult", "CompareResult", "FitResult", "TransientResult", "study", "StudyResult", "Step", "map",
            "MapResult"]
 
@@ -482,6 +482,53 @@ def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0)
         sols.append(solve(case, H_over_d=a, start=start, grid_points=grid_points))
     accuracy = tuple(discretisation_error(case, s, grid_points) for s in sols)
     return ProfilesResult(case=case, solutions=tuple(sols), accuracy=accuracy)
+
+
+# ---------------------------------------------------------------------------
+# chute solve
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SteadyResult:
+    """One steady flow with its estimated grid error (``chute solve``).
+
+    Attributes
+    ----------
+    case : Case
+        The case solved (with the θ and H/d asked for).
+    solution : chutecli.solution.Solution
+    accuracy : chutecli.analysis.accuracy.GridError
+        The estimated discretisation error of m_T*, ṁ*, u*_slip and T*(1).
+    """
+
+    case: Case
+    solution: Any
+    accuracy: Any
+
+    def to_files(self, folder, plot: bool = True) -> Path:
+        """Write exactly the files of ``chute solve``: profile.csv, summary.json, profile.png (``plot``)."""
+        from .output.solve_files import write_solution
+
+        write_solution(Path(folder), self.solution, self.case, self.accuracy, plot=plot)
+        return Path(folder)
+
+    def plot(self):
+        """The profile figure (matplotlib Figure)."""
+        return self.solution.plot()
+
+
+def steady(case: Case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None) -> SteadyResult:
+    """:func:`chutecli.solve` plus the grid-error estimate ``chute solve`` reports with it.
+
+    Raises
+    ------
+    SolverError
+        When no steady state converges (the message says why).
+    """
+    case = checked_arguments("steady", case, theta_deg=theta_deg, H_over_d=H_over_d, grid_points=grid_points,
+                             start=start)
+    sol = solve(case, start=start, grid_points=grid_points)
+    return SteadyResult(case=case, solution=sol, accuracy=discretisation_error(case, sol, grid_points))
 
 
 # ---------------------------------------------------------------------------

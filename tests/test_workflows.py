@@ -83,6 +83,25 @@ def test_solution_as_a_dataframe_and_a_figure():
     assert len(sol.plot().axes) == 3
 
 
+def test_steady_result_is_the_solve_and_writes_the_files_of_chute_solve(tmp_path):
+    """workflows.steady = chutecli.solve + the grid-error estimate; to_files writes what chute solve writes."""
+    from chutecli.workflows import steady
+
+    case = chutecli.default_case().replace(**{"output.plot": False})
+    res = steady(case, theta_deg=16.5, H_over_d=12.0, grid_points=41)
+    sol = chutecli.solve(case, theta_deg=16.5, H_over_d=12.0, grid_points=41)
+    assert (res.case.flow.theta_deg, res.case.flow.H_over_d) == (16.5, 12.0)
+    assert res.solution.flow_rate == sol.flow_rate and res.solution.holdup == sol.holdup
+    assert res.accuracy.available and set(res.accuracy.errors) >= {"m_T_star", "mdot_star", "u_slip_star"}
+    result = invoke(["solve", "--theta", "16.5", "--hd", "12", "-n", "41", "--out", tmp_path / "cli",
+                     "--set", "output.plot=false"])
+    assert result.exit_code == 0, result.stderr
+    res.to_files(tmp_path / "api", plot=False)
+    _same_files(tmp_path / "cli", tmp_path / "api")
+    with pytest.raises(ArgumentError, match="steady: grid_points"):
+        steady(case, grid_points=2)
+
+
 def test_profiles_result_writes_the_files_of_chute_profiles(tmp_path):
     res = chutecli.profiles(chutecli.default_case().replace(**{"output.plot": False}), hd=(5.0, 12.0),
                             grid_points=41)

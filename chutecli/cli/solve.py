@@ -9,8 +9,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from ..analysis.accuracy import discretisation_error
-from ..api import solve as solve_case
+from ..workflows import steady as solve_case
 from ..case import SOLVER_METHODS, START_STRATEGIES, CaseError
 from ..errors import SolverError
 from ._app import EXIT_NOT_CONVERGED, app, err, out
@@ -52,8 +51,6 @@ def solve(
     solution comes with an estimate of its grid error (Richardson against
     half the points), with a warning above 1 %.
     """
-    from ..output.solve_files import write_solution
-
     if method is not None and method not in SOLVER_METHODS:
         _bad("--method", f"must be one of {', '.join(SOLVER_METHODS)}; got {method!r}")
     if start is not None and start not in START_STRATEGIES:
@@ -74,16 +71,14 @@ def solve(
         with err.status(f"solving {case.name} at θ = {case.flow.theta_deg:g}°, H/d = {case.flow.H_over_d:g} …"
                         f"{_first_run_hint()}"):
             try:
-                sol = solve_case(case, start=start, grid_points=grid_points)
+                result = solve_case(case, start=start, grid_points=grid_points)
             except SolverError as exc:
                 _fail(str(exc), EXIT_NOT_CONVERGED)
             except CaseError as exc:
                 _fail(str(exc))
+        result.to_files(target, plot=plot and case.output.plot)
 
-        accuracy = discretisation_error(case, sol, grid_points)
-        write_solution(target, sol, case, accuracy, plot=plot and case.output.plot)
-
-    _print_solution(case, sol, target, wrote_plot=plot and case.output.plot, accuracy=accuracy)
+    _print_solution(case, result.solution, target, wrote_plot=plot and case.output.plot, accuracy=result.accuracy)
 
 
 
