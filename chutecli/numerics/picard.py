@@ -154,14 +154,12 @@ def _march_sequential(T, prm, h, nu_top, sigma_top):
         Ti = T[i:i + 1]
 
         def fun(z, Ti=Ti, r=r_above):
+            """(f, df/dz) of the node's momentum balance in z = logit ν."""
             v = eq.volume_fraction_from_logit(z, prm.nu0)
-            return eq.normal_stress(v, Ti, prm) - 0.5 * prm.A * h * v - r
+            _, _, dS, dnu = _eos_and_slope(z, Ti, prm)
+            return eq.normal_stress(v, Ti, prm) - 0.5 * prm.A * h * v - r, (dS - 0.5 * prm.A * h) * dnu
 
-        def dfun(z, Ti=Ti):
-            v, _, dS, dnu = _eos_and_slope(z, Ti, prm)
-            return (dS - 0.5 * prm.A * h) * dnu
-
-        zi = eq._solve_monotone_in_logit(fun, dfun, (1,), iterations=200)
+        zi = eq._solve_monotone_in_logit(fun, (1,), iterations=200)
         nu[i] = eq.volume_fraction_from_logit(zi, prm.nu0)[0]
         r_above = eq.normal_stress(nu[i:i + 1], Ti, prm)[0] + 0.5 * prm.A * h * nu[i]
     return nu
