@@ -923,6 +923,9 @@ def fit(
         "--out", help="Output folder. Default: ./chute-out/<case-name>-fit/.", show_default=False)] = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="Write fit.png.")] = True,
     scheduler: SchedulerOpt = None,
+    strict: Annotated[bool, typer.Option("--strict", help="Exit 1 when the fit is flagged (p < 1e-3, no minimum, "
+                                                          "an inconsistent Jacobian, a search failure); the files "
+                                                          "are written either way.")] = False,
 ):
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares.
 
@@ -952,8 +955,10 @@ def fit(
     with _writing(target, where):
         _warn_bases(ds, case)
         err.print(ds.describe(), highlight=False, soft_wrap=True)
-        _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid, starts,
-                  max_evals, target, plot)
+        flagged = _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
+                            starts, max_evals, target, plot)
+    if strict and flagged:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
 def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
@@ -977,17 +982,21 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
     _synthetic_note(ds)
     table = Table(title=f"{case.name}: fit to {len(ds.frame)} points (N = {grid_points}, H/d "
                         f"{hd_range[0]:.3g}–{hd_range[1]:.3g})", title_justify="left")
-    for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "bounds"):
+    for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "Jacobian 95 %", "bounds"):
         table.add_column(col, justify="left" if col == "parameter" else "right")
     for p in result.parameters:
         lo, hi = p["ci95"]
+        jl, jh = p.get("ci95_jacobian", p["ci95"])
         table.add_row(f"{p['name']} ({p['symbol']})", f"{p['start']:.4g}", f"{p['best']:.4g}"
                       + (" (at bound)" if p["at_bound"] else ""),
-                      f"{p['stderr_scaled']:.2g}", f"[{lo:.4g}, {hi:.4g}]", f"[{p['lo']:g}, {p['hi']:g}]")
+                      f"{p['stderr_scaled']:.2g}", f"[{lo:.4g}, {hi:.4g}]" + (" (profile)" if "ci95_profile" in p else ""),
+                      f"[{jl:.4g}, {jh:.4g}]" + (" (differs)" if p.get("intervals_differ") else ""),
+                      f"[{p['lo']:g}, {p['hi']:g}]")
     out.print(table)
     ms, mb = result.metrics_start["overall"], result.metrics_best["overall"]
     out.print(f"misfit χ²: {result.chi2_start:.4g} at the start → {result.chi2_best:.4g} fitted "
-              f"({result.n_points} points, χ²/dof = {result.reduced_chi2:.3g}); rms relative error of ṁ* "
+              f"({result.n_points} points, χ²/dof = {result.reduced_chi2:.3g}, p = {result.p_value:.3g}); rms "
+              f"relative error of ṁ* "
               f"{ms['rms_rel_error_mdot']:.3g} → {mb['rms_rel_error_mdot']:.3g}; within error "
               f"{ms['fraction_within_error']:.0%} → {mb['fraction_within_error']:.0%}", highlight=False)
     corr = np.array(result.correlation, float)
@@ -998,7 +1007,10 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
     out.print(f"intervals: {result.ci_scaling}; condition number of J (unit columns) "
               f"{result.condition_number:.3g}{extra}; {result.evaluations} parameter sets traced in "
               f"{result.seconds:.0f} s", highlight=False)
+    for w in result.warnings:
+        err.print(f"[bold red]warning:[/] {w}", soft_wrap=True)
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
+    return bool(result.warnings)
 
 
 @app.command()

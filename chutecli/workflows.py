@@ -23,6 +23,7 @@ is called with each message, a :class:`Step` (a string that may also carry
 
 from __future__ import annotations
 
+import math
 import numbers
 import sys
 from dataclasses import dataclass, field
@@ -706,10 +707,23 @@ class FitResult:
 
     @property
     def parameters(self):
-        """One row per fitted parameter: name, symbol, start, best, stderr (scaled), 95 % interval, bounds."""
-        return _frame([{"name": p["name"], "symbol": p["symbol"], "start": p["start"], "best": p["best"],
-                        "stderr": p["stderr_scaled"], "ci95_lo": p["ci95"][0], "ci95_hi": p["ci95"][1],
-                        "lo": p["lo"], "hi": p["hi"], "at_bound": p["at_bound"]} for p in self.estimate.parameters])
+        """One row per fitted parameter: name, symbol, start, best, stderr (scaled), the 95 % interval of the
+        summary (ci95: the profile one when computed), the Jacobian and profile 95 % intervals, bounds."""
+        rows = []
+        for p in self.estimate.parameters:
+            jac = p.get("ci95_jacobian", p["ci95"])
+            prof = p.get("ci95_profile", [math.nan, math.nan])
+            rows.append({"name": p["name"], "symbol": p["symbol"], "start": p["start"], "best": p["best"],
+                         "stderr": p["stderr_scaled"], "ci95_lo": p["ci95"][0], "ci95_hi": p["ci95"][1],
+                         "ci95_jacobian_lo": jac[0], "ci95_jacobian_hi": jac[1],
+                         "ci95_profile_lo": prof[0], "ci95_profile_hi": prof[1],
+                         "lo": p["lo"], "hi": p["hi"], "at_bound": p["at_bound"]})
+        return _frame(rows)
+
+    @property
+    def poor(self) -> bool:
+        """True when the fit was flagged (p < 1e-3, no minimum, inconsistent Jacobian, a search failure)."""
+        return bool(self.estimate.warnings)
 
     @property
     def best(self) -> dict:
@@ -734,7 +748,8 @@ class FitResult:
 
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, hd_range=None,
-        jobs: int = 1, progress=False, scheduler=None) -> FitResult:
+        jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
+        warm: bool = True) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -747,8 +762,16 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         Narrower bounds, each ``"name=lo:hi"``.
     grid : int
         Coarse-grid points per parameter (stage 1), 0–9.
+    design : int
+        Scrambled Sobol points over the bounds added to stage 1 (space-filling), 0–256.
     starts : int
-        Local least-squares runs from the best points of stage 1, 1–10.
+        Local least-squares runs from the best points of stage 1 in distinct basins, 1–10 (more are
+        added when a run stops before a minimum or a design point beats the answer).
+    profile : bool
+        Also compute profile-likelihood 95 % intervals (χ² re-minimised along each parameter).
+    warm : bool
+        Evaluate parameter sets near a traced one from its states (analysis/local_curves.py) instead
+        of tracing again (the ``distance`` residual only).
     max_evals : int
         Misfit evaluations per local run.
     residual : {"distance", "mdot"}
@@ -771,6 +794,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     if residual not in RESIDUALS:
         raise ArgumentError(f"fit: residual: must be one of {', '.join(RESIDUALS)}; got {residual!r}")
     grid = _positive_int("fit", "grid", grid, lo=0, hi=9)
+    design = _positive_int("fit", "design", design, lo=0, hi=256)
     starts = _positive_int("fit", "starts", starts, lo=1, hi=10)
     max_evals = _positive_int("fit", "max_evals", max_evals)
     jobs = _positive_int("fit", "jobs", jobs)
@@ -785,9 +809,9 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         raise ArgumentError(f"fit: data: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
     hd = _data_hd_range("fit", hd_range, case, ds.frame["m_T_star"])
     note = _reporter(progress)
-    with Fitter(case, ds.frame, params, hd, grid_points, jobs=jobs, residual=residual,
+    with Fitter(case, ds.frame, params, hd, grid_points, jobs=jobs, residual=residual, warm=warm,
                 progress=lambda msg: note(f"fit: {msg}"), scheduler=_scheduler("fit", scheduler, case)) as fitter:
-        estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals)
+        estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals, design=design, profile=bool(profile))
         start_values = [p["start"] for p in estimate.parameters]
         best_values = [p["best"] for p in estimate.parameters]
         before, after = fitter.curves([start_values, best_values])
@@ -796,8 +820,9 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         raise SolverError(f"no computed curve could be traced at the fitted values at θ = "
                           f"{', '.join(f'{t:g}' for t in ds.thetas)}°; nothing written")
     fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
-    settings = {"vary": [p.name for p in params], "grid": grid, "starts": starts, "max_evals": max_evals,
-                "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step}
+    settings = {"vary": [p.name for p in params], "grid": grid, "design": design, "starts": starts,
+                "max_evals": max_evals, "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step,
+                "profile": bool(profile), "warm_starts": fitter.warm}
     return FitResult(case=case, fitted_case=fitted_case, data=ds, estimate=estimate, points_start=rows_start,
                      points_best=rows_best, curves_start=before, curves_best=after, hd_range=hd,
                      grid_points=int(grid_points), settings=settings)

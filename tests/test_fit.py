@@ -176,3 +176,144 @@ def test_bundled_synthetic_file_is_what_its_command_makes(tmp_path, smooth_case)
     assert np.allclose(a[num], b[num], rtol=1e-6, atol=0, equal_nan=True)
     assert (a["source"] == "synthetic").all()
     assert SYNTHETIC_FILE.read_text().startswith("# SYNTHETIC DATA")
+
+
+# ---------------------------------------------------------------------------
+# The search, the flags and the intervals on misfits known in closed form
+# ---------------------------------------------------------------------------
+
+class _Analytic(Fitter):
+    """A Fitter whose residuals are a given function of the parameter values (no tracing).
+
+    ``fn(values) -> (residuals, identities)``; everything else (design, starts, Jacobian,
+    tests, profile) is the real code.
+    """
+
+    def __init__(self, fn, params, n):
+        frame = pd.DataFrame({"theta_deg": [16.0] * n, "m_T_star": [1.0] * n, "mdot_star": [1.0] * n,
+                              "m_T_star_err": [0.1] * n, "mdot_star_err": [0.1] * n})
+        super().__init__(_CaseStub(), frame, params, HD, N, warm=False)
+        self.fn = fn
+
+    def evaluate(self, value_sets):
+        out = []
+        for v in value_sets:
+            k = self._key(v)
+            if k not in self.rcache:
+                self.evaluations += 1
+                r, ids = self.fn(np.array(k))
+                self.rcache[k] = (np.asarray(r, float), list(ids), "analytic")
+            out.append(self.rcache[k][:2])
+        return out
+
+    def point_metrics(self, values):
+        return {}
+
+
+class _CaseStub:
+    class base:
+        wall_friction_angle_deg = 10.0
+        specularity = 0.5
+        wall_restitution = 0.5
+
+
+def _linear_model(truth, sigma, n=12, seed=0):
+    """Residuals of a straight line y = a + b x with known noise: r = (a + b x − y)/σ."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 1, n)
+    y = truth[0] + truth[1] * x + sigma * rng.standard_normal(n)
+
+    def fn(v):
+        return (v[0] + v[1] * x - y) / sigma, [0] * n
+    return fn, x, y
+
+
+def test_profile_interval_of_a_linear_model_is_the_exact_one():
+    """For residuals linear in the parameters, χ² is quadratic: the profile interval (Δχ² = 3.84 after
+    re-minimising the other parameter) equals best ± 1.96 σ from (JᵀJ)⁻¹, and the p-value is
+    P(χ²_{n−2} ≥ χ²).  Both computed independently here with numpy/scipy."""
+    from scipy.stats import chi2 as chi2_dist
+
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    est = f.run(grid=2, starts=1, design=4, max_nfev=30)
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    cov = np.linalg.inv(A.T @ A)
+    chi2_best = float(np.sum((A @ coef - y / 0.02) ** 2))
+    assert est.chi2_best == pytest.approx(chi2_best, rel=1e-6, abs=1e-6)
+    assert est.p_value == pytest.approx(chi2_dist.sf(chi2_best, len(x) - 2), rel=1e-6)
+    scale = max(1.0, chi2_best / (len(x) - 2))
+    for k, p in enumerate(est.parameters):
+        assert p["best"] == pytest.approx(coef[k], abs=1e-4)
+        half = 1.959964 * math.sqrt(cov[k, k] * scale)
+        lo, hi = p["ci95_profile"]
+        assert lo == pytest.approx(coef[k] - half, abs=0.02 * half)
+        assert hi == pytest.approx(coef[k] + half, abs=0.02 * half)
+        assert p["ci95_jacobian"][0] == pytest.approx(coef[k] - half, abs=0.02 * half)
+    assert est.warnings == []
+
+
+def test_search_finds_the_deeper_of_two_basins_and_flags_a_poor_fit():
+    """χ² with a shallow basin at the case's values' side and a deeper one far away: the space-filling
+    design and the distinct-basin starts reach the deeper one.  With residuals 10× the noise
+    the fit is flagged (p < 1e-3)."""
+    params = parse_vary("specularity,e_w")
+    n = 10
+
+    def fn(v):
+        a = np.hypot(v[0] - 0.2, v[1] - 0.2) / 0.05  # shallow: floor 3 per point
+        b = np.hypot(v[0] - 0.8, v[1] - 0.75) / 0.05
+        if a < b:
+            return np.full(n, math.sqrt(a * a + 3.0)), [1] * n
+        return np.full(n, math.sqrt(b * b + 0.5)), [2] * n
+
+    f = _Analytic(fn, params, n)
+    est = f.run(grid=0, starts=2, design=8, max_nfev=40, profile=False)
+    best = [p["best"] for p in est.parameters]
+    assert best == pytest.approx([0.8, 0.75], abs=2e-3)
+    assert est.chi2_best == pytest.approx(5.0, rel=1e-3)
+    assert est.p_value > 1e-3 and not any("poor" in w for w in est.warnings)
+
+    def bad(v):
+        r, ids = fn(v)
+        return r * 10.0, ids
+
+    est = _Analytic(bad, params, n).run(grid=0, starts=2, design=8, max_nfev=40, profile=False)
+    assert est.p_value < 1e-3 and any(w.startswith("poor fit") for w in est.warnings)
+
+
+def test_jacobian_does_not_straddle_a_branch_switch():
+    """A residual that jumps where its nearest branch changes (identity 1 → 2 at u₀ = 0.5 + 0.5 h):
+    the forward difference straddles the jump; the Jacobian takes the other side, which is exact."""
+    params = parse_vary("e_w")
+    p = params[0]
+    f = _Analytic(lambda v: (np.array([3.0 * p.to_unit(v[0]) + (5.0 if p.to_unit(v[0]) > 0.5 + 5e-4 else 0.0)]),
+                             [1 if p.to_unit(v[0]) <= 0.5 + 5e-4 else 2]), params, 1)
+    info = {}
+    J = f.jacobian(np.array([0.5]), central=False, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6)
+    assert info["straddled"] == [0]
+    J = f.jacobian(np.array([0.5]), central=True, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6) and info["straddled"] == [0]
+    J = f.jacobian(np.array([0.2]), central=True, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6) and info["straddled"] == []
+
+
+def test_minimum_test_sees_a_run_that_stopped_early():
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    for u_vals, expect_zero in ((coef, True), (coef + [0.02, -0.03], False)):
+        u = f.unit_of(u_vals)
+        r = f.residuals(f.values_of(u))
+        J = f.jacobian(u, central=True)
+        gain = f.minimum_test(u, J, r)
+        chi_now = float(r @ r)
+        chi_min = float(np.sum((A @ coef - y / 0.02) ** 2))
+        # for a linear model the Gauss-Newton gain is exactly the distance to the minimum in χ²
+        assert gain == pytest.approx(chi_now - chi_min, rel=1e-5, abs=1e-6)
+        assert (gain < 1e-6) == expect_zero

@@ -58,10 +58,24 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..tracing import SEED_DEPTHS
+from . import local_curves as lc
 from .compare import compare_points, metrics
 from .curves import curve_at
 
 Z95 = 1.959963984540054
+#: Δχ² of a 95 % profile interval for one parameter (χ²₁ quantile) and of the joint region of two.
+CHI2_95_1 = 3.841458820694124
+CHI2_95_2 = 5.991464547107979
+#: A fit with a χ² p-value below this is flagged as poor.
+POOR_P = 1e-3
+#: A Gauss–Newton step from a minimum promises no decrease; more than this (χ² units) is "no minimum".
+MIN_GAIN = 0.5
+#: One-sided Jacobians either side of the answer differing by more than this (relative, per column).
+JACOBIAN_MISMATCH = 0.5
+#: Two design points closer than this (max norm in the unit box) are one basin for the starts.
+BASIN = 0.15
+PROFILE_ITERATIONS = 5
+PROFILE_FTOL = 0.05
 #: Fit residuals: name → column of :func:`chutecli.analysis.compare.compare_points`.
 RESIDUALS = {"distance": "residual", "mdot": "residual_mdot"}
 
@@ -155,6 +169,19 @@ def _task(case, theta, hd_range, grid_points, overrides, seed_depths, trace_opti
     return curve_at(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options)
 
 
+def _trace_task(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options):
+    """A full trace for the misfit (no per-point solutions): (lite result, branches)."""
+    return lc.trace_for_fit(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options)
+
+
+def _local_task(case, frame, ref, overrides, grid_points):
+    """Residuals near a reference, or None where the local evaluation cannot vouch for them."""
+    try:
+        return lc.local_residuals(case, frame, ref, overrides, grid_points)
+    except lc.LocalFailure:
+        return None
+
+
 @dataclass
 class FitEstimate:
     """Everything a fit found (plain values, JSON-ready through output.files.to_json)."""
@@ -176,6 +203,12 @@ class FitEstimate:
     ci_scaling: str
     metrics_start: dict = field(default_factory=dict)
     metrics_best: dict = field(default_factory=dict)
+    p_value: float = math.nan  # P(χ²_dof ≥ χ²_best): the chance of a misfit this large if the model is right
+    warnings: list = field(default_factory=list)  # poor fit, no minimum, inconsistent Jacobian, search failures
+    gauss_newton_gain: float = math.nan  # χ² decrease a Gauss–Newton step from the answer promises (≈ 0)
+    straddled_points: list = field(default_factory=list)  # rows whose derivative avoided a branch switch
+    profiles: list = field(default_factory=list)  # per parameter: the profile points computed
+    evaluation_counts: dict = field(default_factory=dict)  # full traces, local evaluations, local failures
 
 
 class Fitter:
@@ -186,7 +219,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, hd_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None):
+                 ftol=1e-6, scheduler=None, warm=True):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
@@ -202,6 +235,11 @@ class Fitter:
         self._pool = None
         self.scheduler = scheduler
         self.delta = case.base.wall_friction_angle_deg
+        # warm starts from nearby full traces (analysis/local_curves.py); the 'mdot' residual needs whole branches
+        self.warm = bool(warm) and residual == "distance"
+        self.refs: list = []  # local_curves.Reference, index = its id
+        self.rcache: dict = {}  # key -> (residuals, nearest-branch identities, how: "full" | "local")
+        self.counts = {"full": 0, "local": 0, "local_failed": 0}
 
     # --- process pool --------------------------------------------------------
     def __enter__(self):
@@ -250,11 +288,71 @@ class Fitter:
         """Per-point comparison rows at this parameter vector."""
         return compare_points(self.frame, self.curves([values])[0], self.delta)
 
+    def evaluate(self, value_sets):
+        """[(residuals, nearest-branch identity per point)] for each parameter vector.
+
+        Near a full trace (:data:`local_curves.RADIUS` in the unit box) the residuals come from the
+        states there continued to the new parameters; elsewhere, or where that cannot vouch for
+        them, from a full trace, which becomes a reference.  Identities are (reference, θ, branch).
+        """
+        keys = [self._key(v) for v in value_sets]
+        todo = list(dict.fromkeys(k for k in keys if k not in self.rcache))
+        full = []
+        if self.warm and self.refs:
+            local, args = [], []
+            for k in todo:
+                u = self.unit_of(k)
+                near = min(range(len(self.refs)), key=lambda j: lc.reference_distance(self.refs[j], u))
+                if lc.reference_distance(self.refs[near], u) <= lc.RADIUS:
+                    local.append((k, near))
+                    args.append((self.case, self.frame, self.refs[near], overrides_for(self.params, k), self.n))
+                else:
+                    full.append(k)
+            for (k, j), res in zip(local, self._map(_local_task, args)):
+                if res is None:
+                    self.counts["local_failed"] += 1
+                    full.append(k)
+                else:
+                    self.counts["local"] += 1
+                    r, ids = res
+                    self.rcache[k] = (r, [(j, *t) for t in ids], "local")
+        else:
+            full = todo
+        if full:
+            self.evaluations += len(full)
+            pairs = [(k, th) for k in full for th in self.thetas]
+            args = [(self.case, th, self.hd_range, self.n, overrides_for(self.params, k), self.seed_depths,
+                     self.trace_options) for k, th in pairs]
+            got = dict(zip(pairs, self._map(_trace_task, args)))
+            for k in full:
+                self.counts["full"] += 1
+                by_theta = {th: got[(k, th)] for th in self.thetas}
+                rows = compare_points(self.frame, {th: v[0] for th, v in by_theta.items()}, self.delta)
+                rid = len(self.refs)
+                if self.warm:
+                    try:
+                        self.refs.append(lc.build_reference(k, self.unit_of(k), self.frame, by_theta))
+                    except lc.LocalFailure:
+                        rid = -1
+                ids = [(rid, float(th), int(b)) for th, b in zip(rows["theta_deg"], rows["branch_nearest"])]
+                self.rcache[k] = (rows[self.column].to_numpy(float), ids, "full")
+                self._note(f"{self.evaluations} parameter sets traced in full, {self.counts['local']} near them")
+        return [self.rcache[k][:2] for k in keys]
+
+    def _map(self, fn, args):
+        """fn(*a) for each a, in order, in the pool when there is one and more than one task."""
+        if self._pool is not None and len(args) > 1:
+            out = [None] * len(args)
+            for i, res in self._pool.map_unordered(fn, args):
+                out[i] = res
+            return out
+        return [fn(*a) for a in args]
+
     def residuals_many(self, value_sets):
-        out = []
-        for res in self.curves(value_sets):
-            out.append(compare_points(self.frame, res, self.delta)[self.column].to_numpy(float))
-        return out
+        return [r for r, _ in self.evaluate(value_sets)]
+
+    def point_metrics(self, values):
+        return metrics(self.rows(values))
 
     def residuals(self, values):
         return self.residuals_many([values])[0]
@@ -273,78 +371,185 @@ class Fitter:
     def _r_unit(self, u):
         return self.residuals(self.values_of(u))
 
-    def jacobian(self, u, central=False):
-        """∂r/∂u by finite differences (step ``diff_step`` in the unit box), evaluated together."""
+    def jacobian(self, u, central=False, info=None):
+        """∂r/∂u by finite differences (step ``diff_step`` in the unit box), evaluated together.
+
+        A difference must not straddle a switch of a point's nearest stable branch (the residual
+        has a kink or a jump there): per point, a side on which the nearest branch is the one at u
+        is used — both sides (central) when both are, the other side when one switches; when both
+        switch, the side with the smaller change.  ``info`` (a dict) receives ``straddled`` (points
+        whose derivative had to avoid a switch) and ``J_forward``/``J_backward``.
+        """
         u = np.asarray(u, float)
         h = self.diff_step
-        sets, signs = [], []
+        sets, steps = [], []
         for k in range(len(u)):
-            for sgn in ((+1, -1) if central else (+1,)):
+            for sgn in (+1, -1):
                 step = sgn * h
                 if not 0.0 <= u[k] + step <= 1.0:
                     step = -step  # stay inside the bounds
                 v = u.copy()
                 v[k] += step
                 sets.append(self.values_of(v))
-                signs.append(step)
-        base = None if central else self._r_unit(u)
-        rs = self.residuals_many(sets)
+                steps.append(step)
+        if not central:
+            # forward differences first; the other side only for the columns that need it
+            base, ids0 = self.evaluate([self.values_of(u)])[0]
+            fwd = self.evaluate(sets[0::2])
+            need = [k for k in range(len(u)) if any(a != b for a, b in zip(fwd[k][1], ids0))]
+            bwd = dict(zip(need, self.evaluate([sets[2 * k + 1] for k in need])))
+        else:
+            base, ids0 = self.evaluate([self.values_of(u)])[0]
+            got = self.evaluate(sets)
+            fwd, bwd = got[0::2], {k: got[2 * k + 1] for k in range(len(u))}
         J = np.empty((self.frame.shape[0], len(u)))
+        Jf, Jb = np.full_like(J, np.nan), np.full_like(J, np.nan)
+        straddled = set()
         for k in range(len(u)):
-            if central:
-                a, b = rs[2 * k], rs[2 * k + 1]
-                J[:, k] = (a - b) / (signs[2 * k] - signs[2 * k + 1])
-            else:
-                J[:, k] = (rs[k] - base) / signs[k]
+            rf, idf = fwd[k]
+            hf = steps[2 * k]
+            Jf[:, k] = (rf - base) / hf
+            if k in bwd:
+                rb, idb = bwd[k]
+                hb = steps[2 * k + 1]
+                Jb[:, k] = (rb - base) / hb
+            for i in range(J.shape[0]):
+                same_f = idf[i] == ids0[i]
+                same_b = k in bwd and bwd[k][1][i] == ids0[i]
+                if k not in bwd:
+                    J[i, k] = Jf[i, k]
+                elif same_f and same_b:
+                    J[i, k] = (rf[i] - rb[i]) / (hf - hb) if hf != hb else Jf[i, k]
+                elif same_f or same_b:
+                    J[i, k] = Jf[i, k] if same_f else Jb[i, k]
+                    straddled.add(i)
+                else:
+                    J[i, k] = Jf[i, k] if abs(rf[i] - base[i]) <= abs(rb[i] - base[i]) else Jb[i, k]
+                    straddled.add(i)
+        if info is not None:
+            info.update(straddled=sorted(straddled), J_forward=Jf, J_backward=Jb)
         return J
 
-    # --- the two stages --------------------------------------------------------
-    def grid_stage(self, k):
-        """χ² at the case's values and on a k^p grid of cell centres of the unit box."""
+    # --- the search --------------------------------------------------------------
+    def grid_stage(self, k, design=0, seed=0):
+        """χ² at the case's values, on a k^p grid of cell centres of the unit box, and at ``design``
+        points of a scrambled Sobol sequence (space-filling: no region of the box is left out)."""
         start = [p.value_of(self.case) for p in self.params]
         axes = [(np.arange(k) + 0.5) / k for _ in self.params] if k > 0 else []
         units = [np.array(u) for u in np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(self.params), -1).T] \
             if axes else []
+        if design > 0:
+            from scipy.stats import qmc
+
+            units += list(qmc.Sobol(d=len(self.params), scramble=True, seed=seed).random(int(design)))
         sets = [start] + [self.values_of(u) for u in units]
         chi = [float(r @ r) for r in self.residuals_many(sets)]
-        return [{"values": [float(v) for v in s], "chi2": c, "is_start": i == 0}
-                for i, (s, c) in enumerate(zip(sets, chi))]
+        kinds = ["start"] + ["grid"] * (len(units) - (design if design > 0 else 0)) + ["sobol"] * max(design, 0)
+        return [{"values": [float(v) for v in s], "chi2": c, "is_start": i == 0, "kind": kind}
+                for i, (s, c, kind) in enumerate(zip(sets, chi, kinds))]
 
-    def local(self, values0, max_nfev=30):
+    def local(self, values0, max_nfev=30, fixed=None):
+        """Bounded least squares from ``values0``; ``fixed`` = {index: unit value} holds parameters."""
         from scipy.optimize import least_squares
 
         u0 = np.clip(self.unit_of(values0), 1e-9, 1 - 1e-9)
-        sol = least_squares(self._r_unit, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
-                            x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol, xtol=self.xtol, gtol=1e-10)
+        if not fixed:
+            return least_squares(self._r_unit, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
+                                 x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol, xtol=self.xtol, gtol=1e-10)
+        free = [k for k in range(len(u0)) if k not in fixed]
+
+        def full(w):
+            u = u0.copy()
+            for k, val in fixed.items():
+                u[k] = val
+            u[free] = w
+            return u
+
+        sol = least_squares(lambda w: self._r_unit(full(w)), u0[free], jac=lambda w: self.jacobian(full(w))[:, free],
+                            bounds=(0.0, 1.0), method="trf", x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol,
+                            xtol=self.xtol, gtol=1e-10)
+        sol.x = full(sol.x)
         return sol
 
-    def run(self, grid=3, starts=2, max_nfev=30):
+    def _run_from(self, v0, max_nfev, why):
+        self._note(f"least squares from {', '.join(f'{p.name}={v:.4g}' for p, v in zip(self.params, v0))} ({why})")
+        sol = self.local(v0, max_nfev)
+        return {"start": list(v0), "end": self.values_of(sol.x), "chi2": float(2 * sol.cost), "nfev": int(sol.nfev),
+                "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message), "why": why,
+                "u": sol.x}
+
+    def minimum_test(self, u, J, r):
+        """χ² decrease a Gauss–Newton step would promise from u (free directions only): ≈ 0 at a minimum."""
+        g = J.T @ r
+        free = [k for k in range(len(u)) if not ((u[k] <= 1e-6 and g[k] > 0) or (u[k] >= 1 - 1e-6 and g[k] < 0))]
+        if not free:
+            return 0.0
+        Jf = J[:, free]
+        step, *_ = np.linalg.lstsq(Jf, -r, rcond=None)
+        return float(r @ r - np.sum((r + Jf @ step) ** 2))
+
+    def run(self, grid=3, starts=2, max_nfev=30, design=8, profile=True, basin=BASIN, extra_starts=3):
         t0 = time.perf_counter()
-        table = self.grid_stage(grid)
+        table = self.grid_stage(grid, design)
         ranked = sorted(table, key=lambda r: r["chi2"])
-        chosen = [r["values"] for r in ranked[:max(1, starts)]]
-        runs = []
-        for v0 in chosen:
-            self._note(f"least squares from {', '.join(f'{p.name}={v:.4g}' for p, v in zip(self.params, v0))}")
-            sol = self.local(v0, max_nfev)
-            vend = self.values_of(sol.x)
-            runs.append({"start": v0, "end": vend, "chi2": float(2 * sol.cost), "nfev": int(sol.nfev),
-                         "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message),
-                         "u": sol.x})
+        # starts from the best *distinct* basins: a design point next to a better one is not another start
+        chosen = []
+        for row in ranked:
+            u = self.unit_of(row["values"])
+            if all(np.max(np.abs(u - self.unit_of(c))) > basin for c in chosen):
+                chosen.append(row["values"])
+            if len(chosen) >= max(1, starts):
+                break
+        runs = [self._run_from(v0, max_nfev, "design") for v0 in chosen]
+        # a run that stopped before a minimum (the gradient test fails) is continued from where it stopped
+        warnings = []
+        for _ in range(extra_starts):
+            best = min(runs, key=lambda r: r["chi2"])
+            J = self.jacobian(best["u"], central=True)
+            gain = self.minimum_test(best["u"], J, self.residuals(best["end"]))
+            best["gn_gain"] = gain
+            if gain > MIN_GAIN:
+                runs.append(self._run_from(best["end"], max_nfev, f"continued: a Gauss-Newton step promised "
+                                                                  f"Δχ² = {gain:.3g}"))
+                continue
+            # the final check: no design point may be better than the answer
+            lower = [row for row in ranked if row["chi2"] < best["chi2"] - 1e-9
+                     and all(row["values"] != rr["start"] for rr in runs)]
+            if not lower:
+                break
+            runs.append(self._run_from(lower[0]["values"], max_nfev, "a design point had a lower χ²"))
         best = min(runs, key=lambda r: r["chi2"])
         start_values = table[0]["values"]
         chi2_start = table[0]["chi2"]
-        # the optimum may be a grid point if no local run improved on it
+        # the optimum may be a design point if no local run improved on it
         if ranked[0]["chi2"] < best["chi2"]:
+            warnings.append(f"search: the design point {ranked[0]['values']} has χ² {ranked[0]['chi2']:.4g}, lower "
+                            f"than every local run ({best['chi2']:.4g}); reporting it")
             best = {"end": ranked[0]["values"], "chi2": ranked[0]["chi2"], "u": self.unit_of(ranked[0]["values"])}
         u = np.asarray(best["u"], float)
         values = self.values_of(u)
         r = self.residuals(values)
         chi2 = float(r @ r)
-        J = self.jacobian(u, central=True)
+        info: dict = {}
+        J = self.jacobian(u, central=True, info=info)
         n, p = J.shape
         dof = max(n - p, 1)
         red = chi2 / dof
+        p_value = _chi2_sf(chi2, dof)
+        gain = self.minimum_test(u, J, r)
+        if p_value < POOR_P:
+            warnings.append(f"poor fit: χ² = {chi2:.4g} for {dof} degrees of freedom, p = {p_value:.2g} < {POOR_P:g}: "
+                            "the model with these parameters does not describe the data within their uncertainties")
+        if gain > MIN_GAIN:
+            warnings.append(f"no minimum: a Gauss-Newton step from the answer promises Δχ² = {gain:.3g} (> {MIN_GAIN:g}); "
+                            "the search stopped before a minimum")
+        jf, jb = info["J_forward"], info["J_backward"]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            col = np.linalg.norm(jf - jb, axis=0) / np.maximum(np.linalg.norm(jf, axis=0), np.linalg.norm(jb, axis=0))
+        if np.any(col > JACOBIAN_MISMATCH):
+            warnings.append(f"inconsistent Jacobian: one-sided differences either side of the answer differ by "
+                            f"{np.nanmax(col):.0%} (a branch switch or a jump next to the answer); "
+                            "the Jacobian intervals are not reliable there")
         cov_u, sv, cond = _covariance(J)
         scale = max(1.0, red)
         params = []
@@ -360,18 +565,105 @@ class Fitter:
                 "start": start_values[k], "best": v, "stderr": su * abs(pp.dv_du(v)),
                 "stderr_scaled": su * math.sqrt(scale) * abs(pp.dv_du(v)),
                 "ci95": _interval(pp, v, su * math.sqrt(scale)), "ci95_unscaled": _interval(pp, v, su),
+                "ci95_jacobian": _interval(pp, v, su * math.sqrt(scale)),
                 "at_bound": bool(u[k] < 1e-6 or u[k] > 1 - 1e-6), "note": pp.note,
             })
-        m_start = metrics(self.rows(start_values))
-        m_best = metrics(self.rows(values))
-        return FitEstimate(
+        profiles = []
+        if profile:
+            thr = CHI2_95_1 * scale
+            for k, pp in enumerate(self.params):
+                su = math.sqrt(cov_u[k, k]) if np.isfinite(cov_u[k, k]) and cov_u[k, k] > 0 else 0.05
+                lo, hi, pts, better = self.profile(k, u, chi2, thr, su * math.sqrt(scale), cov_u, max_nfev)
+                profiles.append(pts)
+                params[k]["ci95_profile"] = [lo, hi]
+                jl, jh = params[k]["ci95_jacobian"]
+                width = max(hi - lo, jh - jl, 1e-300)
+                params[k]["intervals_differ"] = bool(abs(lo - jl) > 0.1 * width or abs(hi - jh) > 0.1 * width)
+                # the summary's interval: the profile one (it follows the misfit, not its linearisation)
+                params[k]["ci95"] = [lo, hi]
+                if better is not None and better[0] < chi2 - 1e-6:
+                    warnings.append(f"search: re-minimising along {pp.name} found χ² {better[0]:.4g} < {chi2:.4g} at "
+                                    f"{better[1]}; the reported answer is not the global minimum")
+        m_start, m_best = self.point_metrics(start_values), self.point_metrics(values)
+        est = FitEstimate(
             parameters=params, chi2_start=chi2_start, chi2_best=chi2, n_points=n, dof=dof, reduced_chi2=red,
             covariance=cov_v.tolist(), correlation=corr.tolist(), condition_number=cond,
             singular_values=sv.tolist(), grid=table,
             starts=[{k2: v2 for k2, v2 in rr.items() if k2 != "u"} for rr in runs], evaluations=self.evaluations,
             seconds=time.perf_counter() - t0,
-            ci_scaling=f"cov = (J^T J)^-1 x max(1, reduced chi2) = x {scale:.4g}; ci95_unscaled uses (J^T J)^-1",
-            metrics_start=m_start, metrics_best=m_best)
+            ci_scaling=f"Jacobian: cov = (J^T J)^-1 x max(1, reduced chi2) = x {scale:.4g}; ci95_unscaled uses "
+                       f"(J^T J)^-1; profile: chi2 re-minimised over the other parameters rises by "
+                       f"{CHI2_95_1:g} x {scale:.4g}; ci95 is the profile interval",
+            metrics_start=m_start, metrics_best=m_best, p_value=p_value, warnings=warnings, gauss_newton_gain=gain,
+            straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
+            evaluation_counts=dict(self.counts))
+        return est
+
+    def profile(self, k, u_best, chi2_best, thr, su, cov_u, max_nfev):
+        """Profile-likelihood interval of parameter k: where min over the others of χ² = χ²_best + thr.
+
+        Each side: the crossing of √(χ²_prof − χ²_best) = √thr (linear in u_k for a quadratic misfit)
+        by the secant method from the Jacobian's guess, bracketed, clipped to the bounds.
+        Returns (lo, hi) in parameter values, the profile points, and a better point if one was found.
+        """
+        p = len(u_best)
+        pts, better = [], None
+
+        def prof(t):
+            nonlocal better
+            if p == 1:
+                uu = np.array([t])
+            else:
+                guess = u_best.copy()
+                if np.isfinite(cov_u).all() and cov_u[k, k] > 0:
+                    guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
+                guess[k] = t
+                guess = np.clip(guess, 0, 1)
+                sol = self.local(self.values_of(guess), max(4, max_nfev // 3), fixed={k: t})
+                uu = sol.x
+            c = self.chi2(self.values_of(uu))
+            pts.append({"u": [float(x) for x in uu], "values": self.values_of(uu), "chi2": c})
+            if better is None or c < better[0]:
+                better = (c, self.values_of(uu))
+            return math.sqrt(max(c - chi2_best, 0.0)) - math.sqrt(thr)
+
+        ends = []
+        for sgn in (-1, +1):
+            edge = 0.0 if sgn < 0 else 1.0
+            a, fa = u_best[k], -math.sqrt(thr)
+            b = float(np.clip(u_best[k] + sgn * Z95 * su, 0.0, 1.0))
+            fb = prof(b) if b != a else -math.sqrt(thr)
+            grow = 0
+            while fb < 0 and b != edge and grow < 4:  # not yet outside the interval: step further out
+                a, fa = b, fb
+                b = float(np.clip(b + sgn * max(abs(b - u_best[k]), 1e-3), 0.0, 1.0))
+                fb = prof(b)
+                grow += 1
+            if fb < 0:
+                ends.append(b if b == edge else b)  # the misfit never rose enough: the bound (or as far as looked)
+                continue
+            for _ in range(PROFILE_ITERATIONS):
+                c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                if not min(a, b) < c < max(a, b):
+                    c = 0.5 * (a + b)
+                fc = prof(c)
+                if abs(fc) < PROFILE_FTOL or abs(b - a) < 1e-4:
+                    a = b = c
+                    break
+                if fc < 0:
+                    a, fa = c, fc
+                else:
+                    b, fb = c, fc
+            ends.append(0.5 * (a + b) if a != b else a)
+        pp = self.params[k]
+        lo, hi = pp.from_unit(min(ends)), pp.from_unit(max(ends))
+        return lo, hi, {"name": pp.name, "points": pts}, (better if better is not None else None)
+
+
+def _chi2_sf(x, dof):
+    from scipy.stats import chi2
+
+    return float(chi2.sf(x, dof))
 
 
 def _covariance(J):

@@ -234,6 +234,9 @@ def fit_summary(case, data, fit, hd_range, grid_points, settings):
         "parameters": fit.parameters,
         "misfit": {"chi2_start": fit.chi2_start, "chi2_best": fit.chi2_best, "n_points": fit.n_points,
                    "dof": fit.dof, "reduced_chi2": fit.reduced_chi2,
+                   "p_value": getattr(fit, "p_value", None),
+                   "p_value_definition": "P(chi2 with dof degrees of freedom >= chi2_best): below 1e-3 the fit is "
+                                         "flagged as poor",
                    "residual": settings.get("residual", "distance"),
                    "definition": "chi2 = sum of squared fit residuals, each in units of its uncertainty: 'distance' = "
                                  "signed scaled distance to the nearest stable branch, 'mdot' = effective-variance "
@@ -245,6 +248,11 @@ def fit_summary(case, data, fit, hd_range, grid_points, settings):
                                        "the residuals are (for two parameters sqrt((1+|rho|)/(1-|rho|)); 10 means "
                                        "|rho| ~ 0.98); compare the intervals with the bounds to judge identifiability",
         "singular_values_unit_box": fit.singular_values,
+        "warnings": list(getattr(fit, "warnings", [])),
+        "gauss_newton_gain": getattr(fit, "gauss_newton_gain", None),
+        "straddled_points": list(getattr(fit, "straddled_points", [])),
+        "profiles": list(getattr(fit, "profiles", [])),
+        "evaluation_counts": dict(getattr(fit, "evaluation_counts", {})),
         "coarse_grid": fit.grid, "local_runs": fit.starts, "evaluations": fit.evaluations, "seconds": fit.seconds,
         "metrics_start": fit.metrics_start, "metrics_best": fit.metrics_best,
         "chutecli_version": __version__,
