@@ -905,6 +905,8 @@ def fit(
         show_default=False)] = None,
     grid: Annotated[int, typer.Option("--grid", min=0, max=9, help="Coarse-grid points per parameter (stage 1; "
                                                                    "0: start from the case's values only).")] = 3,
+    design: Annotated[int, typer.Option("--design", min=0, max=256, help="Space-filling (scrambled Sobol) points "
+                                                                         "over the bounds added to stage 1.")] = 8,
     starts: Annotated[int, typer.Option("--starts", min=1, max=10, help="Local least-squares runs from the best "
                                                                         "points of stage 1.")] = 2,
     max_evals: Annotated[int, typer.Option("--max-evals", min=1, help="Misfit evaluations per local run "
@@ -956,13 +958,13 @@ def fit(
         _warn_bases(ds, case)
         err.print(ds.describe(), highlight=False, soft_wrap=True)
         flagged = _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
-                            starts, max_evals, target, plot)
+                            starts, max_evals, target, plot, design)
     if strict and flagged:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
 def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
-              plot):
+              plot, design=8):
     from .workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
@@ -972,7 +974,7 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
             _stage(str(msg))
         try:
             fitted = fit_to(case, ds, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
-                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note)
+                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note, design=design)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:

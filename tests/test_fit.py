@@ -114,7 +114,7 @@ def test_cli_fit_recovers_the_specularity(tmp_path, smooth_case):
     data = tmp_path / "synthetic.csv"
     write_synthetic(frame, data, "test data: specularity 0.35")
     out = tmp_path / "fit"
-    res = invoke(["fit", SMOOTH, "--data", data, "--vary", "specularity", "--grid", "2", "--starts", "1",
+    res = invoke(["fit", SMOOTH, "--data", data, "--vary", "specularity", "--grid", "2", "--design", "0", "--starts", "1",
                   "-n", N, "--hd", "1:30", "--jobs", "2", "--out", out])
     assert res.exit_code == 0, res.stderr
     text = plain(res.stdout)
@@ -317,3 +317,89 @@ def test_minimum_test_sees_a_run_that_stopped_early():
         # for a linear model the Gauss-Newton gain is exactly the distance to the minimum in χ²
         assert gain == pytest.approx(chi_now - chi_min, rel=1e-5, abs=1e-6)
         assert (gain < 1e-6) == expect_zero
+
+
+# ---------------------------------------------------------------------------
+# Warm starts: the same residuals as a full trace
+# ---------------------------------------------------------------------------
+
+def test_local_residuals_equal_the_full_trace(smooth_case):
+    """Residuals continued from the full trace at the truth equal a full trace's (bundled data, 16° and 17°).
+
+    At the reference itself the same nodes are corrected at the same parameters: equal to the
+    corrector tolerance (found 1.5e-10).  At φ′ + 0.001 (a finite-difference step of the fit)
+    the full trace has other nodes than the continued pieces, so the two differ by the
+    interpolation error of a traced curve: found 1.3e-3 of an error bar; the bound 5e-3 is
+    0.25 % of a 95 % interval's half-width.
+    """
+    from chutecli.analysis import local_curves as lc
+    from chutecli.analysis.compare import compare_points
+
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    frame = ds.frame.reset_index(drop=True)
+
+    def ov(phi, ew):
+        return [f"base.specularity={phi!r}", f"base.wall_restitution={ew!r}"]
+
+    def full(phi, ew):
+        got = {th: lc.trace_for_fit(smooth_case, th, (1.0, 60.0), N, ov(phi, ew)) for th in (16.0, 17.0)}
+        return got, compare_points(frame, {th: v[0] for th, v in got.items()})["residual"].to_numpy(float)
+
+    traced, r_ref = full(0.35, 0.85)
+    ref = lc.build_reference((0.35, 0.85), [0.0, 0.0], frame, traced)
+    r_same, _ = lc.local_residuals(smooth_case, frame, ref, ov(0.35, 0.85), N)
+    assert np.max(np.abs(r_same - r_ref)) < 1e-8
+    r_local, ids = lc.local_residuals(smooth_case, frame, ref, ov(0.351, 0.85), N)
+    _, r_full = full(0.351, 0.85)
+    print(f"local vs full at φ′ = 0.351: max |Δr| {np.max(np.abs(r_local - r_full)):.2g}")
+    assert np.max(np.abs(r_local - r_full)) < 5e-3
+    assert abs(r_local @ r_local - r_full @ r_full) < 0.05
+
+
+@pytest.mark.slow
+def test_warm_fit_equals_the_full_trace_fit(smooth_case):
+    """The whole two-parameter fit with and without warm starts: the same answer within a tenth of
+    its standard error (the local runs stop at xtol = 1e-3 of the box, ~0.1 standard error here)."""
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    out = {}
+    for warm in (True, False):
+        with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), (1.0, 60.0), N, jobs=2, warm=warm) as f:
+            out[warm] = f.run(grid=3, starts=2, design=8, max_nfev=30, profile=False)
+            print(f"warm={warm}: {[p['best'] for p in out[warm].parameters]}, chi2 {out[warm].chi2_best:.5g}, "
+                  f"{out[warm].seconds:.0f} s, {f.counts}")
+    for a, b in zip(out[True].parameters, out[False].parameters):
+        assert abs(a["best"] - b["best"]) <= 0.1 * b["stderr_scaled"]
+    assert out[True].chi2_best == pytest.approx(out[False].chi2_best, abs=0.05)
+
+
+# ---------------------------------------------------------------------------
+# The four data sets on which the old search failed silently (issue 20)
+# ---------------------------------------------------------------------------
+
+def synthetic_like_bundled(case, seed):
+    """A data set made exactly like tests/data/synthetic_smooth.csv (tests/data/README.md), another seed."""
+    truth = apply_overrides(case, [f"base.specularity={TRUE['specularity']}",
+                                   f"base.wall_restitution={TRUE['e_w']}"])
+    return make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, hd_range=HD)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [106, 114, 117, 119])
+def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_case, seed):
+    """χ² at the answer is never above χ² at the true parameters (the old search reported
+    753 vs 28.9, 877 vs 18.4, 79.5 vs 35.1 and 31.3 vs 26.0 for these seeds)."""
+    from chutecli.data import read_curve_data as read
+
+    frame = synthetic_like_bundled(smooth_case, seed)
+    path = tmp_path / f"seed{seed}.csv"
+    write_synthetic(frame, path, f"seed {seed}")
+    ds = read(path, smooth_case)
+    from chutecli.analysis.curves import hd_range_for
+
+    hd = hd_range_for(ds.frame["m_T_star"], smooth_case)
+    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2) as f:
+        est = f.run(grid=3, starts=2, design=8, max_nfev=25)
+        chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
+    print(f"seed {seed}: best {[p['best'] for p in est.parameters]}, chi2 {est.chi2_best:.4g} (truth "
+          f"{chi2_truth:.4g}), p {est.p_value:.3g}, warnings {est.warnings}, {est.seconds:.0f} s")
+    assert est.chi2_best <= chi2_truth + 1e-6

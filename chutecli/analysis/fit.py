@@ -76,6 +76,9 @@ JACOBIAN_MISMATCH = 0.5
 BASIN = 0.15
 PROFILE_ITERATIONS = 5
 PROFILE_FTOL = 0.05
+#: A profile point this much below the answer's χ² (more than the interpolation noise of local
+#: evaluations, ~1e-3) means the answer is not the minimum.
+PROFILE_BETTER = 0.01
 #: Fit residuals: name → column of :func:`chutecli.analysis.compare.compare_points`.
 RESIDUALS = {"distance": "residual", "mdot": "residual_mdot"}
 
@@ -288,17 +291,19 @@ class Fitter:
         """Per-point comparison rows at this parameter vector."""
         return compare_points(self.frame, self.curves([values])[0], self.delta)
 
-    def evaluate(self, value_sets):
+    def evaluate(self, value_sets, full=False):
         """[(residuals, nearest-branch identity per point)] for each parameter vector.
 
         Near a full trace (:data:`local_curves.RADIUS` in the unit box) the residuals come from the
         states there continued to the new parameters; elsewhere, or where that cannot vouch for
         them, from a full trace, which becomes a reference.  Identities are (reference, θ, branch).
+        ``full=True``: from full traces only (what is reported at the answer: the same residuals as
+        fit-points.csv).
         """
         keys = [self._key(v) for v in value_sets]
-        todo = list(dict.fromkeys(k for k in keys if k not in self.rcache))
-        full = []
-        if self.warm and self.refs:
+        todo = list(dict.fromkeys(k for k in keys if k not in self.rcache or (full and self.rcache[k][2] != "full")))
+        force, full = full, []
+        if self.warm and self.refs and not force:
             local, args = [], []
             for k in todo:
                 u = self.unit_of(k)
@@ -357,8 +362,8 @@ class Fitter:
     def residuals(self, values):
         return self.residuals_many([values])[0]
 
-    def chi2(self, values):
-        r = self.residuals(values)
+    def chi2(self, values, full=False):
+        r = self.evaluate([values], full=full)[0][0]
         return float(r @ r)
 
     # --- unit box ------------------------------------------------------------
@@ -528,7 +533,7 @@ class Fitter:
             best = {"end": ranked[0]["values"], "chi2": ranked[0]["chi2"], "u": self.unit_of(ranked[0]["values"])}
         u = np.asarray(best["u"], float)
         values = self.values_of(u)
-        r = self.residuals(values)
+        r = self.evaluate([values], full=True)[0][0]  # the answer's misfit from a full trace, as fit-points.csv
         chi2 = float(r @ r)
         info: dict = {}
         J = self.jacobian(u, central=True, info=info)
@@ -581,7 +586,7 @@ class Fitter:
                 params[k]["intervals_differ"] = bool(abs(lo - jl) > 0.1 * width or abs(hi - jh) > 0.1 * width)
                 # the summary's interval: the profile one (it follows the misfit, not its linearisation)
                 params[k]["ci95"] = [lo, hi]
-                if better is not None and better[0] < chi2 - 1e-6:
+                if better is not None and better[0] < chi2 - PROFILE_BETTER:
                     warnings.append(f"search: re-minimising along {pp.name} found χ² {better[0]:.4g} < {chi2:.4g} at "
                                     f"{better[1]}; the reported answer is not the global minimum")
         m_start, m_best = self.point_metrics(start_values), self.point_metrics(values)
