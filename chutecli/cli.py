@@ -931,10 +931,12 @@ def fit(
 ):
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares.
 
-    Stage 1 evaluates the misfit on a coarse grid in the bounds (it has jumps
-    where branches appear); stage 2 runs bounded least squares
-    (scipy.optimize.least_squares) from the best points.  Reports the best
-    values, 95 % intervals from the Jacobian, the misfit before and after.
+    Stage 1 evaluates the misfit on a coarse grid and a space-filling design
+    in the bounds (it has jumps where branches appear); stage 2 runs bounded
+    least squares (scipy.optimize.least_squares) from the best points in
+    distinct basins.  Reports the best values, profile-likelihood and
+    Jacobian 95 % intervals, the misfit before and after with its p-value,
+    and warnings for a poor fit (p < 1e-3), no minimum or a search failure.
     Writes fit.json, fit-points.csv, fitted-case.toml and fit.png.
     """
     from .analysis.fit import RESIDUALS, parse_vary

@@ -28,9 +28,12 @@ def main(grid_points: int = 41, jobs: int = 1, out: Path | None = None, grid: in
                           grid_points=grid_points, hd_range=(1.0, 30.0), jobs=jobs, progress=True)
     table = result.parameters
     table["truth"] = [TRUTH[name] for name in table["name"]]
-    print(table[["name", "start", "best", "ci95_lo", "ci95_hi", "truth"]].to_string(index=False))
+    print(table[["name", "start", "best", "ci95_profile_lo", "ci95_profile_hi", "ci95_jacobian_lo", "ci95_jacobian_hi",
+                 "truth"]].to_string(index=False))
     print(f"chi2 {result.estimate.chi2_start:.4g} -> {result.estimate.chi2_best:.4g} "
-          f"({result.estimate.n_points} points)")
+          f"({result.estimate.n_points} points, p = {result.estimate.p_value:.3g})")
+    for w in result.estimate.warnings:
+        print(f"warning: {w}")
     if out is not None:
         result.to_files(out)
         print(f"wrote {out}/")

@@ -12,21 +12,48 @@ distance to the nearest stable branch (``residual="distance"``), or the
 effective-variance ṁ* residual at the measured hold-up (``"mdot"``).
 χ²(v) = Σ r².  Curves are cached per (θ, v).
 
+*Evaluations.*  A parameter set far from every traced one is traced in full
+(scan, seeds, continuation over the H/d range: :mod:`chutecli.analysis.local_curves`
+``trace_for_fit``, the sweep engine without the per-point solutions), and the
+trace becomes a *reference*.  A set within ``local_curves.RADIUS`` of a
+reference (the finite-difference perturbations, small steps, the profiles) is
+evaluated from the reference's states near the data points, continued to the
+new parameters by Newton's method, with the folds located again; where that
+cannot vouch for the answer (see that module) it is traced in full.  The
+answer's χ² and fit-points.csv always come from a full trace.  ``warm=False``
+traces every set in full.
+
 *Search.*  The misfit has jumps where branches appear, vanish or swap as v
 changes, so a local method alone can stall on the wrong side of one.
-Stage 1 evaluates χ² on a coarse grid (``grid`` cell centres per parameter,
-in the unit box of the bounds, plus the case's own values).  Stage 2 runs
-:func:`scipy.optimize.least_squares` (trust-region reflective, bounded)
-from the ``starts`` best of those; the best end point wins.  Work runs in
-``jobs`` processes: all (grid point, θ) pairs of stage 1 at once, and in
-stage 2 the inclinations of each evaluation and the perturbed parameter
-sets of each finite-difference Jacobian together.
+Stage 1 evaluates χ² at the case's own values, on a coarse grid (``grid``
+cell centres per parameter, in the unit box of the bounds) and at ``design``
+points of a scrambled Sobol sequence (space-filling).  Stage 2 runs
+:func:`scipy.optimize.least_squares` (trust-region reflective, bounded) from
+the ``starts`` best points in *distinct basins* (a point within ``BASIN`` of
+a better chosen one is skipped).  Then, up to ``extra_starts`` times: a run
+whose end fails the gradient test (a Gauss–Newton step would still lower χ²
+by more than ``MIN_GAIN``) is continued from its end, and a design point with
+a lower χ² than the best run is a new start.  Work runs in ``jobs``
+processes: all full traces of stage 1 at once, and in stage 2 the
+inclinations and the perturbed parameter sets of each Jacobian together.
+
+*Derivatives.*  J = ∂r/∂u by one-sided differences (step ``diff_step`` = 1e-3
+of the box), per point on a side where the point's nearest stable branch is
+the same as at u (its identity: reference, θ, branch): a difference across
+a switch of the nearest branch measures a kink or a jump, not a slope (the
+old cause of standard errors 3–8× too small).  At the answer both sides are
+computed; columns that differ by more than ``JACOBIAN_MISMATCH`` are flagged.
 
 The local runs stop when a step is below ``xtol`` = 1e-3 of the unit box
 (relative) or χ² changes by less than ``ftol`` = 1e-6 relative: finer than
-that is below the resolution the traced curves give the misfit (the
-finite-difference step is ``diff_step`` = 1e-3 of the box) and far below
-the confidence intervals of any real data set.
+that is below the resolution the traced curves give the misfit and far
+below the confidence intervals of any real data set.
+
+*Flags* (``FitEstimate.warnings``; ``chute fit --strict`` exits 1 on any):
+the χ² p-value P(χ²_dof ≥ χ²) below ``POOR_P`` = 1e-3 (the model does not
+describe the data within their uncertainties); no minimum (the gradient
+test at the answer); an inconsistent Jacobian; a design or profile point
+with a lower χ² than the answer (a search failure).
 
 *Parameters* are fitted in the unit box u ∈ [0, 1]ᵖ of their bounds (Fr on a
 log scale).  Bounds are the physical limits, kept away from the values where
@@ -40,7 +67,14 @@ The reported 95 % intervals use cov_u × max(1, χ²_red), χ²_red = χ²/(n �
 inflated when the fit is worse than the stated uncertainties allow, never
 shrunk; the unscaled intervals are reported too.  Linear parameters get
 v ± 1.96 σ; Fr gets exp(ln v ± 1.96 σ_ln).  These are local, linearised
-intervals: they mean little where a branch appears or vanishes nearby.
+intervals (``ci95_jacobian``): they mean little where a branch appears or
+vanishes nearby.  The *profile-likelihood* interval (``ci95_profile``, what
+``ci95`` and the summary report) is where χ² minimised over the other
+parameters has risen by 3.84 × max(1, χ²_red) (Δχ² of a 95 % interval for
+one parameter, 5.99 would be the joint region of two, not reported): it
+follows the misfit itself, and it is found by the secant method on
+√Δχ² (linear in the parameter for a quadratic misfit) from the Jacobian's
+guess, clipped to the bounds.
 Identifiability: the correlation matrix, and the condition number of J
 with unit-norm columns, a scale-free measure of how collinear the
 parameters' effects on the residuals are (for two parameters
