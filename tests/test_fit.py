@@ -195,7 +195,7 @@ class _Analytic(Fitter):
         super().__init__(_CaseStub(), frame, params, HD, N, warm=False)
         self.fn = fn
 
-    def evaluate(self, value_sets):
+    def evaluate(self, value_sets, full=False):
         out = []
         for v in value_sets:
             k = self._key(v)

@@ -108,8 +108,10 @@ MIN_GAIN = 0.5
 JACOBIAN_MISMATCH = 0.5
 #: Two design points closer than this (max norm in the unit box) are one basin for the starts.
 BASIN = 0.15
-PROFILE_ITERATIONS = 5
+PROFILE_ITERATIONS = 4
 PROFILE_FTOL = 0.05
+#: Misfit evaluations of each re-minimisation along a profile (it starts from the linear prediction).
+PROFILE_NFEV = 6
 #: A profile point this much below the answer's χ² (more than the interpolation noise of local
 #: evaluations, ~1e-3) means the answer is not the minimum.
 PROFILE_BETTER = 0.01
@@ -449,7 +451,7 @@ class Fitter:
             hf = steps[2 * k]
             Jf[:, k] = (rf - base) / hf
             if k in bwd:
-                rb, idb = bwd[k]
+                rb = bwd[k][0]
                 hb = steps[2 * k + 1]
                 Jb[:, k] = (rb - base) / hb
             for i in range(J.shape[0]):
@@ -483,7 +485,7 @@ class Fitter:
             units += list(qmc.Sobol(d=len(self.params), scramble=True, seed=seed).random(int(design)))
         sets = [start] + [self.values_of(u) for u in units]
         chi = [float(r @ r) for r in self.residuals_many(sets)]
-        kinds = ["start"] + ["grid"] * (len(units) - (design if design > 0 else 0)) + ["sobol"] * max(design, 0)
+        kinds = ["start"] + ["grid"] * (len(units) - max(design, 0)) + ["sobol"] * max(design, 0)
         return [{"values": [float(v) for v in s], "chi2": c, "is_start": i == 0, "kind": kind}
                 for i, (s, c, kind) in enumerate(zip(sets, chi, kinds))]
 
@@ -658,7 +660,7 @@ class Fitter:
                     guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
                 guess[k] = t
                 guess = np.clip(guess, 0, 1)
-                sol = self.local(self.values_of(guess), max(4, max_nfev // 3), fixed={k: t})
+                sol = self.local(self.values_of(guess), PROFILE_NFEV, fixed={k: t})
                 uu = sol.x
             c = self.chi2(self.values_of(uu))
             pts.append({"u": [float(x) for x in uu], "values": self.values_of(uu), "chi2": c})
@@ -679,7 +681,7 @@ class Fitter:
                 fb = prof(b)
                 grow += 1
             if fb < 0:
-                ends.append(b if b == edge else b)  # the misfit never rose enough: the bound (or as far as looked)
+                ends.append(edge)  # χ² did not rise enough even ~30 σ out: not bounded on this side
                 continue
             for _ in range(PROFILE_ITERATIONS):
                 c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)

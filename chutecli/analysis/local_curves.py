@@ -45,12 +45,11 @@ error bars on the bundled data (tests/test_fit.py).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .compare import NO_CURVE_RESIDUAL, RESIDUAL_CAP, BranchCurve, compare_points
+from .compare import REFINE, RESIDUAL_CAP, BranchCurve, compare_points
 
 #: Nodes kept either side of a data point's nearest segment.
 WINDOW = 3
@@ -78,6 +77,7 @@ class Piece:
     events: list  # indices into nodes of interior fold nodes (event:flow_rate / event:holdup), with name
     branch_info: dict  # reference branch index -> (stable, sign_q, sign_m)
     last_x: list = field(default_factory=list)  # warm start per node
+    true_ends: tuple = (False, False)  # does the piece end where its curve ends (not cut)?
 
 
 @dataclass
@@ -139,8 +139,6 @@ def _nearest_segment(curve: BranchCurve, m0, q0, sm, sq):
     m, q = curve.dense()
     d = np.hypot((m - m0) / sm, (q - q0) / sq)
     k = int(np.argmin(d))
-    from .compare import REFINE
-
     return min(k // REFINE, curve.s.size - 2)
 
 
@@ -405,6 +403,3 @@ def local_residuals(case, frame, ref: Reference, overrides, grid_points):
 def reference_distance(ref: Reference, unit):
     return float(np.max(np.abs(np.asarray(unit, float) - ref.unit)))
 
-
-__all__ = ["LocalFailure", "Reference", "build_reference", "local_residuals", "trace_for_fit", "lite_result",
-           "RADIUS", "NO_CURVE_RESIDUAL", "math"]
