@@ -412,18 +412,20 @@ class Fitter:
     def _r_unit(self, u):
         return self.residuals(self.values_of(u))
 
-    def jacobian(self, u, central=False, info=None):
+    def jacobian(self, u, central=False, info=None, cols=None):
         """∂r/∂u by finite differences (step ``diff_step`` in the unit box), evaluated together.
 
         A difference must not straddle a switch of a point's nearest stable branch (the residual
         has a kink or a jump there): per point, a side on which the nearest branch is the one at u
         is used — both sides (central) when both are, the other side when one switches; when both
         switch, the side with the smaller change.  ``info`` (a dict) receives ``straddled`` (points
-        whose derivative had to avoid a switch) and ``J_forward``/``J_backward``.
+        whose derivative had to avoid a switch) and ``J_forward``/``J_backward``.  ``cols``: only
+        these columns are computed (the others are zero).
         """
         u = np.asarray(u, float)
         h = self.diff_step
         sets, steps = [], []
+        cols = list(range(len(u))) if cols is None else list(cols)
         for k in range(len(u)):
             for sgn in (+1, -1):
                 step = sgn * h
@@ -436,17 +438,18 @@ class Fitter:
         if not central:
             # forward differences first; the other side only for the columns that need it
             base, ids0 = self.evaluate([self.values_of(u)])[0]
-            fwd = self.evaluate(sets[0::2])
-            need = [k for k in range(len(u)) if any(a != b for a, b in zip(fwd[k][1], ids0))]
+            fwd = {k: r for k, r in zip(cols, self.evaluate([sets[2 * k] for k in cols]))}
+            need = [k for k in cols if any(a != b for a, b in zip(fwd[k][1], ids0))]
             bwd = dict(zip(need, self.evaluate([sets[2 * k + 1] for k in need])))
         else:
             base, ids0 = self.evaluate([self.values_of(u)])[0]
-            got = self.evaluate(sets)
-            fwd, bwd = got[0::2], {k: got[2 * k + 1] for k in range(len(u))}
-        J = np.empty((self.frame.shape[0], len(u)))
+            got = self.evaluate([sets[2 * k + j] for k in cols for j in (0, 1)])
+            fwd = {k: got[2 * i] for i, k in enumerate(cols)}
+            bwd = {k: got[2 * i + 1] for i, k in enumerate(cols)}
+        J = np.zeros((self.frame.shape[0], len(u)))
         Jf, Jb = np.full_like(J, np.nan), np.full_like(J, np.nan)
         straddled = set()
-        for k in range(len(u)):
+        for k in cols:
             rf, idf = fwd[k]
             hf = steps[2 * k]
             Jf[:, k] = (rf - base) / hf
@@ -506,7 +509,7 @@ class Fitter:
             u[free] = w
             return u
 
-        sol = least_squares(lambda w: self._r_unit(full(w)), u0[free], jac=lambda w: self.jacobian(full(w))[:, free],
+        sol = least_squares(lambda w: self._r_unit(full(w)), u0[free], jac=lambda w: self.jacobian(full(w), cols=free)[:, free],
                             bounds=(0.0, 1.0), method="trf", x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol,
                             xtol=self.xtol, gtol=1e-10)
         sol.x = full(sol.x)
