@@ -7,9 +7,13 @@ is such a file (see ``tests/data/README.md``): smooth base, φ′ = 0.35,
 e_w = 0.85 (table 2 has 0.25 and 0.91), θ = 16° and 17°.
 
 Default run: parameter handling, the identifiability of (φ′, e_w) from the
-Jacobian, and a one-parameter fit through the command line (about 40 s).
-Slow: the two-parameter fit from the table-2 values (about 3 minutes on two
-cores) and the reproducibility of the bundled synthetic file.
+Jacobian, a one-parameter fit through the command line, the search, flags,
+Jacobian and profile intervals on misfits known in closed form (no tracing),
+and warm-started residuals against a full trace.
+Slow: the two-parameter fit from the table-2 values, the warm fit against the
+full-trace fit, the four data sets on which the old search failed silently,
+and the reproducibility of the bundled synthetic file; the coverage test is
+tests/test_fit_coverage.py.
 """
 
 from __future__ import annotations
