@@ -749,7 +749,7 @@ class FitResult:
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, hd_range=None,
         jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
-        warm: bool = True) -> FitResult:
+        warm: bool = False) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -771,7 +771,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         Also compute profile-likelihood 95 % intervals (χ² re-minimised along each parameter).
     warm : bool
         Evaluate parameter sets near a traced one from its states (analysis/local_curves.py) instead
-        of tracing again (the ``distance`` residual only).
+        of tracing again (the ``distance`` residual only; opt-in: not yet measured faster).
     max_evals : int
         Misfit evaluations per local run.
     residual : {"distance", "mdot"}

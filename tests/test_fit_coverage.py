@@ -42,7 +42,7 @@ def one_fit(case, seed, jobs=2):
     frame = make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, hd_range=HD)
     hd = hd_range_for(frame["m_T_star"], case)
     t0 = time.perf_counter()
-    with Fitter(case, frame, parse_vary("specularity,e_w"), hd, N, jobs=jobs) as f:
+    with Fitter(case, frame, parse_vary("specularity,e_w"), hd, N, jobs=jobs, warm=True) as f:
         est = f.run(grid=3, starts=2, design=8, max_nfev=25)
         chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
     return {"seed": seed, "est": est, "chi2_truth": chi2_truth, "seconds": time.perf_counter() - t0}

@@ -21,7 +21,10 @@ evaluated from the reference's states near the data points, continued to the
 new parameters by Newton's method, with the folds located again; where that
 cannot vouch for the answer (see that module) it is traced in full.  The
 answer's χ² and fit-points.csv always come from a full trace.  ``warm=False``
-traces every set in full.
+(the default) traces every set in full: in the one side-by-side measurement so far
+(benchmarks/fit_warm.py, a loaded machine) the warm fit gave the same answer but took
+longer (596 s against 366 s; 28 full traces and 55 local evaluations, 13 of which fell
+back, against 88 full traces), so warm starts stay opt-in until they are measured faster.
 
 *Search.*  The misfit has jumps where branches appear, vanish or swap as v
 changes, so a local method alone can stall on the wrong side of one.
@@ -258,7 +261,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, hd_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=True):
+                 ftol=1e-6, scheduler=None, warm=False):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
