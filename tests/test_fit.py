@@ -7,9 +7,13 @@ is such a file (see ``tests/data/README.md``): smooth base, φ′ = 0.35,
 e_w = 0.85 (table 2 has 0.25 and 0.91), θ = 16° and 17°.
 
 Default run: parameter handling, the identifiability of (φ′, e_w) from the
-Jacobian, and a one-parameter fit through the command line (about 40 s).
-Slow: the two-parameter fit from the table-2 values (about 3 minutes on two
-cores) and the reproducibility of the bundled synthetic file.
+Jacobian, a one-parameter fit through the command line, the search, flags,
+Jacobian and profile intervals on misfits known in closed form (no tracing),
+and warm-started residuals against a full trace.
+Slow: the two-parameter fit from the table-2 values, the warm fit against the
+full-trace fit, the four data sets on which the old search failed silently,
+and the reproducibility of the bundled synthetic file; the coverage test is
+tests/test_fit_coverage.py.
 """
 
 from __future__ import annotations
@@ -114,7 +118,7 @@ def test_cli_fit_recovers_the_specularity(tmp_path, smooth_case):
     data = tmp_path / "synthetic.csv"
     write_synthetic(frame, data, "test data: specularity 0.35")
     out = tmp_path / "fit"
-    res = invoke(["fit", SMOOTH, "--data", data, "--vary", "specularity", "--grid", "2", "--starts", "1",
+    res = invoke(["fit", SMOOTH, "--data", data, "--vary", "specularity", "--grid", "2", "--design", "0", "--starts", "1",
                   "-n", N, "--hd", "1:30", "--jobs", "2", "--out", out])
     assert res.exit_code == 0, res.stderr
     text = plain(res.stdout)
@@ -176,3 +180,230 @@ def test_bundled_synthetic_file_is_what_its_command_makes(tmp_path, smooth_case)
     assert np.allclose(a[num], b[num], rtol=1e-6, atol=0, equal_nan=True)
     assert (a["source"] == "synthetic").all()
     assert SYNTHETIC_FILE.read_text().startswith("# SYNTHETIC DATA")
+
+
+# ---------------------------------------------------------------------------
+# The search, the flags and the intervals on misfits known in closed form
+# ---------------------------------------------------------------------------
+
+class _Analytic(Fitter):
+    """A Fitter whose residuals are a given function of the parameter values (no tracing).
+
+    ``fn(values) -> (residuals, identities)``; everything else (design, starts, Jacobian,
+    tests, profile) is the real code.
+    """
+
+    def __init__(self, fn, params, n):
+        frame = pd.DataFrame({"theta_deg": [16.0] * n, "m_T_star": [1.0] * n, "mdot_star": [1.0] * n,
+                              "m_T_star_err": [0.1] * n, "mdot_star_err": [0.1] * n})
+        super().__init__(_CaseStub(), frame, params, HD, N, warm=False)
+        self.fn = fn
+
+    def evaluate(self, value_sets, full=False):
+        out = []
+        for v in value_sets:
+            k = self._key(v)
+            if k not in self.rcache:
+                self.evaluations += 1
+                r, ids = self.fn(np.array(k))
+                self.rcache[k] = (np.asarray(r, float), list(ids), "analytic")
+            out.append(self.rcache[k][:2])
+        return out
+
+    def point_metrics(self, values):
+        return {}
+
+
+class _CaseStub:
+    class base:
+        wall_friction_angle_deg = 10.0
+        specularity = 0.5
+        wall_restitution = 0.5
+
+
+def _linear_model(truth, sigma, n=12, seed=0):
+    """Residuals of a straight line y = a + b x with known noise: r = (a + b x − y)/σ."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 1, n)
+    y = truth[0] + truth[1] * x + sigma * rng.standard_normal(n)
+
+    def fn(v):
+        return (v[0] + v[1] * x - y) / sigma, [0] * n
+    return fn, x, y
+
+
+def test_profile_interval_of_a_linear_model_is_the_exact_one():
+    """For residuals linear in the parameters, χ² is quadratic: the profile interval (Δχ² = 3.84 after
+    re-minimising the other parameter) equals best ± 1.96 σ from (JᵀJ)⁻¹, and the p-value is
+    P(χ²_{n−2} ≥ χ²).  Both computed independently here with numpy/scipy."""
+    from scipy.stats import chi2 as chi2_dist
+
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    est = f.run(grid=2, starts=1, design=4, max_nfev=30)
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    cov = np.linalg.inv(A.T @ A)
+    chi2_best = float(np.sum((A @ coef - y / 0.02) ** 2))
+    assert est.chi2_best == pytest.approx(chi2_best, rel=1e-6, abs=1e-6)
+    assert est.p_value == pytest.approx(chi2_dist.sf(chi2_best, len(x) - 2), rel=1e-6)
+    scale = max(1.0, chi2_best / (len(x) - 2))
+    for k, p in enumerate(est.parameters):
+        assert p["best"] == pytest.approx(coef[k], abs=1e-4)
+        half = 1.959964 * math.sqrt(cov[k, k] * scale)
+        lo, hi = p["ci95_profile"]
+        assert lo == pytest.approx(coef[k] - half, abs=0.02 * half)
+        assert hi == pytest.approx(coef[k] + half, abs=0.02 * half)
+        assert p["ci95_jacobian"][0] == pytest.approx(coef[k] - half, abs=0.02 * half)
+    assert est.warnings == []
+
+
+def test_search_finds_the_deeper_of_two_basins_and_flags_a_poor_fit():
+    """χ² with a shallow basin at the case's values' side and a deeper one far away: the space-filling
+    design and the distinct-basin starts reach the deeper one.  With residuals 10× the noise
+    the fit is flagged (p < 1e-3)."""
+    params = parse_vary("specularity,e_w")
+    n = 10
+
+    def fn(v):
+        a = np.hypot(v[0] - 0.2, v[1] - 0.2) / 0.05  # shallow: floor 3 per point
+        b = np.hypot(v[0] - 0.8, v[1] - 0.75) / 0.05
+        if a < b:
+            return np.full(n, math.sqrt(a * a + 3.0)), [1] * n
+        return np.full(n, math.sqrt(b * b + 0.5)), [2] * n
+
+    f = _Analytic(fn, params, n)
+    est = f.run(grid=0, starts=2, design=8, max_nfev=40, profile=False)
+    best = [p["best"] for p in est.parameters]
+    assert best == pytest.approx([0.8, 0.75], abs=2e-3)
+    assert est.chi2_best == pytest.approx(5.0, rel=1e-3)
+    assert est.p_value > 1e-3 and not any("poor" in w for w in est.warnings)
+
+    def bad(v):
+        r, ids = fn(v)
+        return r * 10.0, ids
+
+    est = _Analytic(bad, params, n).run(grid=0, starts=2, design=8, max_nfev=40, profile=False)
+    assert est.p_value < 1e-3 and any(w.startswith("poor fit") for w in est.warnings)
+
+
+def test_jacobian_does_not_straddle_a_branch_switch():
+    """A residual that jumps where its nearest branch changes (identity 1 → 2 at u₀ = 0.5 + 0.5 h):
+    the forward difference straddles the jump; the Jacobian takes the other side, which is exact."""
+    params = parse_vary("e_w")
+    p = params[0]
+    f = _Analytic(lambda v: (np.array([3.0 * p.to_unit(v[0]) + (5.0 if p.to_unit(v[0]) > 0.5 + 5e-4 else 0.0)]),
+                             [1 if p.to_unit(v[0]) <= 0.5 + 5e-4 else 2]), params, 1)
+    info = {}
+    J = f.jacobian(np.array([0.5]), central=False, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6)
+    assert info["straddled"] == [0]
+    J = f.jacobian(np.array([0.5]), central=True, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6) and info["straddled"] == [0]
+    J = f.jacobian(np.array([0.2]), central=True, info=info)
+    assert J[0, 0] == pytest.approx(3.0, rel=1e-6) and info["straddled"] == []
+
+
+def test_minimum_test_sees_a_run_that_stopped_early():
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    for u_vals, expect_zero in ((coef, True), (coef + [0.02, -0.03], False)):
+        u = f.unit_of(u_vals)
+        r = f.residuals(f.values_of(u))
+        J = f.jacobian(u, central=True)
+        gain = f.minimum_test(u, J, r)
+        chi_now = float(r @ r)
+        chi_min = float(np.sum((A @ coef - y / 0.02) ** 2))
+        # for a linear model the Gauss-Newton gain is exactly the distance to the minimum in χ²
+        assert gain == pytest.approx(chi_now - chi_min, rel=1e-5, abs=1e-6)
+        assert (gain < 1e-6) == expect_zero
+
+
+# ---------------------------------------------------------------------------
+# Warm starts: the same residuals as a full trace
+# ---------------------------------------------------------------------------
+
+def test_local_residuals_equal_the_full_trace(smooth_case):
+    """Residuals continued from the full trace at the truth equal a full trace's (bundled data, 16° and 17°).
+
+    At the reference itself the same nodes are corrected at the same parameters: equal to the
+    corrector tolerance (found 1.5e-10).  At φ′ + 0.001 (a finite-difference step of the fit)
+    the full trace has other nodes than the continued pieces, so the two differ by the
+    interpolation error of a traced curve: found 1.3e-3 of an error bar; the bound 5e-3 is
+    0.25 % of a 95 % interval's half-width.
+    """
+    from chutecli.analysis import local_curves as lc
+    from chutecli.analysis.compare import compare_points
+
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    frame = ds.frame.reset_index(drop=True)
+
+    def ov(phi, ew):
+        return [f"base.specularity={phi!r}", f"base.wall_restitution={ew!r}"]
+
+    def full(phi, ew):
+        got = {th: lc.trace_for_fit(smooth_case, th, (1.0, 60.0), N, ov(phi, ew)) for th in (16.0, 17.0)}
+        return got, compare_points(frame, {th: v[0] for th, v in got.items()})["residual"].to_numpy(float)
+
+    traced, r_ref = full(0.35, 0.85)
+    ref = lc.build_reference((0.35, 0.85), [0.0, 0.0], frame, traced)
+    r_same, _ = lc.local_residuals(smooth_case, frame, ref, ov(0.35, 0.85), N)
+    assert np.max(np.abs(r_same - r_ref)) < 1e-8
+    r_local, ids = lc.local_residuals(smooth_case, frame, ref, ov(0.351, 0.85), N)
+    _, r_full = full(0.351, 0.85)
+    print(f"local vs full at φ′ = 0.351: max |Δr| {np.max(np.abs(r_local - r_full)):.2g}")
+    assert np.max(np.abs(r_local - r_full)) < 5e-3
+    assert abs(r_local @ r_local - r_full @ r_full) < 0.05
+
+
+@pytest.mark.slow
+def test_warm_fit_equals_the_full_trace_fit(smooth_case):
+    """The whole two-parameter fit with and without warm starts: the same answer within a tenth of
+    its standard error (the local runs stop at xtol = 1e-3 of the box, ~0.1 standard error here)."""
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    out = {}
+    for warm in (True, False):
+        with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), (1.0, 60.0), N, jobs=2, warm=warm) as f:
+            out[warm] = f.run(grid=3, starts=2, design=8, max_nfev=30, profile=False)
+            print(f"warm={warm}: {[p['best'] for p in out[warm].parameters]}, chi2 {out[warm].chi2_best:.5g}, "
+                  f"{out[warm].seconds:.0f} s, {f.counts}")
+    for a, b in zip(out[True].parameters, out[False].parameters):
+        assert abs(a["best"] - b["best"]) <= 0.1 * b["stderr_scaled"]
+    assert out[True].chi2_best == pytest.approx(out[False].chi2_best, abs=0.05)
+
+
+# ---------------------------------------------------------------------------
+# The four data sets on which the old search failed silently (issue 20)
+# ---------------------------------------------------------------------------
+
+def synthetic_like_bundled(case, seed):
+    """A data set made exactly like tests/data/synthetic_smooth.csv (tests/data/README.md), another seed."""
+    truth = apply_overrides(case, [f"base.specularity={TRUE['specularity']}",
+                                   f"base.wall_restitution={TRUE['e_w']}"])
+    return make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, hd_range=HD)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [106, 114, 117, 119])
+def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_case, seed):
+    """χ² at the answer is never above χ² at the true parameters (the old search reported
+    753 vs 28.9, 877 vs 18.4, 79.5 vs 35.1 and 31.3 vs 26.0 for these seeds)."""
+    from chutecli.data import read_curve_data as read
+
+    frame = synthetic_like_bundled(smooth_case, seed)
+    path = tmp_path / f"seed{seed}.csv"
+    write_synthetic(frame, path, f"seed {seed}")
+    ds = read(path, smooth_case)
+    from chutecli.analysis.curves import hd_range_for
+
+    hd = hd_range_for(ds.frame["m_T_star"], smooth_case)
+    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2, warm=True) as f:
+        est = f.run(grid=3, starts=2, design=8, max_nfev=25)
+        chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
+    print(f"seed {seed}: best {[p['best'] for p in est.parameters]}, chi2 {est.chi2_best:.4g} (truth "
+          f"{chi2_truth:.4g}), p {est.p_value:.3g}, warnings {est.warnings}, {est.seconds:.0f} s")
+    assert est.chi2_best <= chi2_truth + 1e-6

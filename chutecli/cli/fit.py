@@ -28,6 +28,8 @@ def fit(
         show_default=False)] = None,
     grid: Annotated[int, typer.Option("--grid", min=0, max=9, help="Coarse-grid points per parameter (stage 1; "
                                                                    "0: start from the case's values only).")] = 3,
+    design: Annotated[int, typer.Option("--design", min=0, max=256, help="Space-filling (scrambled Sobol) points "
+                                                                         "over the bounds added to stage 1.")] = 8,
     starts: Annotated[int, typer.Option("--starts", min=1, max=10, help="Local least-squares runs from the best "
                                                                         "points of stage 1.")] = 2,
     max_evals: Annotated[int, typer.Option("--max-evals", min=1, help="Misfit evaluations per local run "
@@ -43,13 +45,18 @@ def fit(
     out_dir: out_opt("<case-name>-fit") = None,
     plot: plot_opt("Write fit.png.") = True,
     scheduler: SchedulerOpt = None,
+    strict: Annotated[bool, typer.Option("--strict", help="Exit 1 when the fit is flagged (p < 1e-3, no minimum, "
+                                                          "an inconsistent Jacobian, a search failure); the files "
+                                                          "are written either way.")] = False,
 ):
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares.
 
-    Stage 1 evaluates the misfit on a coarse grid in the bounds (it has jumps
-    where branches appear); stage 2 runs bounded least squares
-    (scipy.optimize.least_squares) from the best points.  Reports the best
-    values, 95 % intervals from the Jacobian, the misfit before and after.
+    Stage 1 evaluates the misfit on a coarse grid and a space-filling design
+    in the bounds (it has jumps where branches appear); stage 2 runs bounded
+    least squares (scipy.optimize.least_squares) from the best points in
+    distinct basins.  Reports the best values, profile-likelihood and
+    Jacobian 95 % intervals, the misfit before and after with its p-value,
+    and warnings for a poor fit (p < 1e-3), no minimum or a search failure.
     Writes fit.json, fit-points.csv, fitted-case.toml and fit.png.
     """
     from ..analysis.fit import RESIDUALS, parse_vary
@@ -72,12 +79,14 @@ def fit(
     with _writing(target, where):
         _warn_bases(ds, case)
         err.print(ds.describe(), highlight=False, soft_wrap=True)
-        _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid, starts,
-                  max_evals, target, plot)
+        flagged = _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
+                            starts, max_evals, target, plot, design)
+    if strict and flagged:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
 def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
-              plot):
+              plot, design=8):
     from ..workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
@@ -87,7 +96,8 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
             _stage(str(msg))
         try:
             fitted = fit_to(case, ds, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
-                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note)
+                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note,
+                            design=design)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:
@@ -97,17 +107,21 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
     _synthetic_note(ds)
     table = Table(title=f"{case.name}: fit to {len(ds.frame)} points (N = {grid_points}, H/d "
                         f"{hd_range[0]:.3g}–{hd_range[1]:.3g})", title_justify="left")
-    for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "bounds"):
+    for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "Jacobian 95 %", "bounds"):
         table.add_column(col, justify="left" if col == "parameter" else "right")
     for p in result.parameters:
         lo, hi = p["ci95"]
+        jl, jh = p.get("ci95_jacobian", p["ci95"])
         table.add_row(f"{p['name']} ({p['symbol']})", f"{p['start']:.4g}", f"{p['best']:.4g}"
                       + (" (at bound)" if p["at_bound"] else ""),
-                      f"{p['stderr_scaled']:.2g}", f"[{lo:.4g}, {hi:.4g}]", f"[{p['lo']:g}, {p['hi']:g}]")
+                      f"{p['stderr_scaled']:.2g}", f"[{lo:.4g}, {hi:.4g}]" + (" (profile)" if "ci95_profile" in p else ""),
+                      f"[{jl:.4g}, {jh:.4g}]" + (" (differs)" if p.get("intervals_differ") else ""),
+                      f"[{p['lo']:g}, {p['hi']:g}]")
     out.print(table)
     ms, mb = result.metrics_start["overall"], result.metrics_best["overall"]
     out.print(f"misfit χ²: {result.chi2_start:.4g} at the start → {result.chi2_best:.4g} fitted "
-              f"({result.n_points} points, χ²/dof = {result.reduced_chi2:.3g}); rms relative error of ṁ* "
+              f"({result.n_points} points, χ²/dof = {result.reduced_chi2:.3g}, p = {result.p_value:.3g}); rms "
+              f"relative error of ṁ* "
               f"{ms['rms_rel_error_mdot']:.3g} → {mb['rms_rel_error_mdot']:.3g}; within error "
               f"{ms['fraction_within_error']:.0%} → {mb['fraction_within_error']:.0%}", highlight=False)
     corr = np.array(result.correlation, float)
@@ -118,4 +132,7 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
     out.print(f"intervals: {result.ci_scaling}; condition number of J (unit columns) "
               f"{result.condition_number:.3g}{extra}; {result.evaluations} parameter sets traced in "
               f"{result.seconds:.0f} s", highlight=False)
+    for w in result.warnings:
+        err.print(f"[bold red]warning:[/] {w}", soft_wrap=True)
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
+    return bool(result.warnings)
