@@ -93,7 +93,7 @@ class Reference:
 
 def lite_result(trace):
     """The parts of an InclinationResult that :func:`compare_points` reads (no per-point solutions)."""
-    from ..tracing import InclinationResult
+    from .inclination import InclinationResult
     from .branches import multiplicity_intervals, split_branches
 
     branches = split_branches(trace.curves)
@@ -249,7 +249,8 @@ def _continuation(case, theta_deg, grid_points, overrides):
     from ..case import apply_overrides
     from ..numerics.continuation import Continuation
     from ..numerics.family import ChuteFamily
-    from ..tracing import TRACE_DEFAULTS, trace_grid
+    from ..numerics.grids import trace_grid
+    from ..tracing import TRACE_DEFAULTS
 
     if overrides:
         case = apply_overrides(case, list(overrides))
