@@ -401,7 +401,7 @@ def summary(records):
     return out
 
 
-#: The flows of the default-accuracy target (tests/test_accuracy.py and issue 15).
+#: The flows of the default-accuracy target (tests/integration/test_accuracy.py and issue 15).
 COLD_FLOWS = [("smooth", 16.0, 20.0, []), ("smooth", 16.0, 60.0, []), ("rough", 19.0, 10.0, []),
               ("rough", 19.0, 60.0, []), ("smooth", 17.0, 5.0, []),
               ("smooth", 16.0, 20.0, ["model.free_surface=asymptotic"]),

@@ -326,7 +326,7 @@ def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Sol
     q₄ + (q₄ − q₂)/3 removes the h² term.  Measured against Richardson from
     2561 and 5121 points (itself checked against 1281/2561 to ≤ 2e-8), the
     extrapolation from 321 and 641 is within 2.8e-6 in the 12 flows of
-    tests/test_accuracy.py, where the 161-point values were up to 1.9e-2 off.
+    tests/integration/test_accuracy.py, where the 161-point values were up to 1.9e-2 off.
     The two refinements cost 3–4 Newton steps each from the interpolated
     coarser state.  ``estimated_error`` is the difference of the
     extrapolations from (n, 2n − 1) and (2n − 1, 4n − 3) over 2³ − 1: the
@@ -410,7 +410,7 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         With ``case.numerics.richardson`` (the default) and Newton, the
         n-point solution refined to 2n − 1 and 4n − 3 points: m_T*, ṁ*,
         u*_slip are Richardson-extrapolated from those two (within ~3e-6 of
-        the grid-converged values in tests/test_accuracy.py at n = 161, where
+        the grid-converged values in tests/integration/test_accuracy.py at n = 161, where
         the n-point values are up to 2 % off), and the profiles are the
         (4n − 3)-point grid's (``Solution.richardson`` says so).
 

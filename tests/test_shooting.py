@@ -39,7 +39,7 @@ LNT = np.linspace(*shooting.LN_T_TOP_RANGE, 145)
 
 @pytest.fixture(scope="module")
 def smooth16():
-    """Smooth base, 16°, H = 2 cm (A = 20): one state (tests/test_convergence.py)."""
+    """Smooth base, 16°, H = 2 cm (A = 20): one state (tests/integration/test_convergence.py)."""
     return make_prm("smooth", 16.0, 2.0), Scales(16.0, 2.0)
 
 

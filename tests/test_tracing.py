@@ -2,7 +2,7 @@
 tested in tests/test_inclination.py, with chutecli/analysis/inclination.py).
 
 The engine itself (traced curves against the paper's findings, goldens, the
-traced points solving the equations) is tested in tests/test_sweep.py and
+traced points solving the equations) is tested in tests/integration/test_sweep.py and
 tests/test_completeness.py.  Here: the state distance, the crossing count
 and the coverage gaps on synthetic curves with known answers.
 """

@@ -1,7 +1,7 @@
 """How far a converged solution is from the grid-converged one (Richardson).
 
 The box scheme is second order (docs/model.md §7; observed order 2.00 ± 0.02 in
-``tests/test_convergence.py``), on uniform grids and on the clustered grids
+``tests/integration/test_convergence.py``), on uniform grids and on the clustered grids
 of the asymptotic surface alike (every cell shrinks in proportion to
 1/(n − 1), :func:`chutecli.numerics.grids.clustered_grid`).  A quantity computed with n
 and with n_c points of the same grid family, q_n and q_c, gives the error of
@@ -12,7 +12,7 @@ q_n as
 The coarse solve is Newton from the fine solution carried to the coarse grid:
 2–4 iterations, about a millisecond at N = 161.  The estimate is good where
 the error is already in its asymptotic range; it is not a bound.  Measured
-against n = 1281 for the eight flows of ``tests/test_accuracy.py`` (uniform
+against n = 1281 for the eight flows of ``tests/integration/test_accuracy.py`` (uniform
 and clustered grids), it was 1.02–1.20 times the true error of m_T*, ṁ*,
 u*_slip and T*(1) at n = 161: the same sign, and on the high side.  Near a fold the
 coarse grid may have no solution close by: the estimate is then unavailable,

@@ -44,7 +44,7 @@ TRACE_TOP_CELL = 1e-12
 #: Growth ratio of the cells of the top cluster of a trace grid.
 TRACE_CLUSTER_RATIO = 1.15
 
-#: Order of the box scheme's leading error term (observed 2.00 ± 0.02, tests/test_convergence.py).
+#: Order of the box scheme's leading error term (observed 2.00 ± 0.02, tests/integration/test_convergence.py).
 ORDER = 2
 
 

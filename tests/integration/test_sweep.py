@@ -172,7 +172,7 @@ def test_a_seed_moved_to_the_trace_grid_solves_the_traced_equations():
 
 # ---------------------------------------------------------------------------
 # Golden files: a small, fast sweep of each bundled case.  Regenerate only on
-# purpose: pytest tests/test_sweep.py -k golden --force-regen
+# purpose: pytest tests/integration/test_sweep.py -k golden --force-regen
 # ---------------------------------------------------------------------------
 
 GOLDEN = {
@@ -187,7 +187,7 @@ def original_datadir():
     """Golden files live in tests/golden/ (pytest-regressions reads and, on --force-regen, writes here)."""
     from pathlib import Path
 
-    return Path(__file__).parent / "golden"
+    return Path(__file__).resolve().parents[1] / "golden"
 
 CURVE_TOLERANCES = dict(
     # traced points fall where the adaptive step puts them; compare the

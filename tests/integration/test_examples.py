@@ -9,7 +9,7 @@ import matplotlib
 import pytest
 
 matplotlib.use("Agg")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
 
 import figure17_profiles  # noqa: E402
 import figure18_three_states  # noqa: E402
