@@ -74,7 +74,7 @@ from chutecli.case import apply_overrides  # noqa: E402
 from chutecli.model import equations as eq  # noqa: E402
 from chutecli.model import free_surface  # noqa: E402
 from chutecli.numerics import compiled, grids, shooting  # noqa: E402
-from chutecli.numerics import discretisation as ds  # noqa: E402
+from chutecli.numerics import discretisation as disc  # noqa: E402
 from chutecli.numerics.picard import picard_solve, picard_state  # noqa: E402
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state  # noqa: E402
 from chutecli.solution import solution_from_state  # noqa: E402
@@ -108,7 +108,7 @@ def error(q, truth):
 # --- the truth ---------------------------------------------------------------------------------
 
 def newton_on(prm, x, grid, n, tol=1e-10):
-    target = ds.Grid.uniform(n)
+    target = disc.Grid.uniform(n)
     r = DiscreteProblem(prm, target, NewtonOptions(tol=tol)).solve(interpolate_state(x, grid, target, prm))
     if not r.converged:
         raise RuntimeError(f"Newton failed on {n} points: {r.message}")
@@ -116,7 +116,7 @@ def newton_on(prm, x, grid, n, tol=1e-10):
 
 
 def truth_of(prm, x81, check=True):
-    x, g = x81, ds.Grid.uniform(81)
+    x, g = x81, disc.Grid.uniform(81)
     q = {}
     for n in (641, 1281, 2561) + ((5121,) if check else ()):
         x, g = newton_on(prm, x, g, n)
@@ -137,19 +137,19 @@ def truth_of(prm, x81, check=True):
 
 def start_state(x81):
     """The converged N = 81 state with u* and T* multiplied by 1.01 (Σ and z kept)."""
-    u, lnT, G, S, z = ds.split(x81)
-    return ds.join(1.01 * u, lnT + np.log(1.01), G, S, z)
+    u, lnT, G, S, z = disc.split(x81)
+    return disc.join(1.01 * u, lnT + np.log(1.01), G, S, z)
 
 
 class Chutecli:
     """Newton from the start on one grid (plain N) or on N and 2N − 1 (Richardson N)."""
 
     def __init__(self, prm, x0):
-        self.prm, self.x0, self.g81 = prm, x0, ds.Grid.uniform(81)
+        self.prm, self.x0, self.g81 = prm, x0, disc.Grid.uniform(81)
 
     def plain(self, n, tol=1e-10):
-        x, g = (self.x0, self.g81) if n == 81 else (interpolate_state(self.x0, self.g81, ds.Grid.uniform(n),
-                                                                       self.prm), ds.Grid.uniform(n))
+        x, g = (self.x0, self.g81) if n == 81 else (interpolate_state(self.x0, self.g81, disc.Grid.uniform(n),
+                                                                       self.prm), disc.Grid.uniform(n))
         r = DiscreteProblem(self.prm, g, NewtonOptions(tol=tol)).solve(x)
         if not r.converged:
             return None
@@ -160,7 +160,7 @@ class Chutecli:
         if first is None:
             return None
         q1, x, g = first
-        fine = ds.Grid.uniform(grids.refined_counts(n)[0])
+        fine = disc.Grid.uniform(grids.refined_counts(n)[0])
         r = DiscreteProblem(self.prm, fine, NewtonOptions(tol=tol)).solve(interpolate_state(x, g, fine, self.prm))
         if not r.converged:
             return None
@@ -177,8 +177,8 @@ class Bvp:
 
     def __init__(self, prm, x0):
         self.prm = prm
-        u, lnT, G, _, z = ds.split(x0)
-        self.Y = ds.Grid.uniform(81).Y
+        u, lnT, G, _, z = disc.split(x0)
+        self.Y = disc.Grid.uniform(81).Y
         self.y0 = np.vstack([z, lnT, G, u])
         self.surface = free_surface.condition(prm)
 
@@ -214,8 +214,8 @@ class Bvp:
 
 
 def picard_run(prm, x0):
-    u, lnT, _, _, _ = ds.split(x0)
-    g = ds.Grid.uniform(81)
+    u, lnT, _, _, _ = disc.split(x0)
+    g = disc.Grid.uniform(81)
     r = picard_solve(prm, g, u, np.exp(lnT))
     if not r.converged:
         return None
@@ -273,7 +273,7 @@ def measure_flow(flow, repeats, quick):
     x0 = start_state(s81.state)
     ours, peer = Chutecli(prm, x0), Bvp(prm, x0)
     rec = {"flow": f"{base} {theta:g}° H/d {hd:g}", "truth": truth_info, "start_error": error(
-        functionals(x0, ds.Grid.uniform(81), prm), truth)}
+        functionals(x0, disc.Grid.uniform(81), prm), truth)}
 
     # ladders: one pass each, for the accuracy of every setting (times indicative only)
     bvp_ladder = []

@@ -16,7 +16,7 @@ from .errors import SolverError
 from .model.equations import volume_fraction_from_logit
 from .model.free_surface import FREE_SURFACES, condition
 from .model.parameters import FlowParameters
-from .numerics import discretisation as ds
+from .numerics import discretisation as disc
 from .numerics import grids, shooting
 from .numerics.grids import clustered_grid, tail_cell  # noqa: F401 (the grid policy lives in numerics.grids)
 from .numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, state_from_profiles
@@ -153,7 +153,7 @@ def _distinct(solutions, tol=1e-6):
 def _converge_seeds(case, problem, prm, scan, scanned=None):
     """Newton from every scan bracket; returns (solutions, best failure).
 
-    ``scanned`` = (lnT_top, mismatch, paths) of a scan already done at this
+    ``scanned`` = (ln_T_top, mismatch, paths) of a scan already done at this
     depth (e.g. as part of a batch over depths); otherwise it is done here.
     """
     grid = problem.grid
@@ -161,11 +161,11 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
     if scanned is None:
         scanned = shooting.refined_scan(prm, np.linspace(*scan["lnT_range"], scan["n_scan"]), scan["n_steps"],
                                         smoothing)
-    lnT_top, mismatch, paths = scanned
+    ln_T_top, mismatch, paths = scanned
     solutions, failure = [], None
     n_uniform = problem.grid.n_points
-    guesses = shooting.bracket_paths(prm, lnT_top, mismatch, paths, smoothing, scan["n_steps"])
-    guesses += _stiff_guesses(prm, lnT_top, mismatch, smoothing)
+    guesses = shooting.bracket_paths(prm, ln_T_top, mismatch, paths, smoothing, scan["n_steps"])
+    guesses += _stiff_guesses(prm, ln_T_top, mismatch, smoothing)
     for s, profile in guesses:
         if condition(prm).thin_top_layer:
             # resolve the thin layer below Y = 1 (the tail's e-folding length T∞*/A)
@@ -177,7 +177,7 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
         if not result.converged:
             # The fixed-step scan can be too coarse for a thin shear layer:
             # refine the root with the adaptive integrator and try again.
-            shot = shooting.refine_root(prm, s, shooting.local_spacing(lnT_top, s), smoothing)
+            shot = shooting.refine_root(prm, s, shooting.local_spacing(ln_T_top, s), smoothing)
             if shot is not None:
                 zz, ll, gg, uu = shot.at(grid.Y)
                 result = problem.solve(state_from_profiles(prm, uu, ll, gg, zz))
@@ -191,7 +191,7 @@ def _converge_seeds(case, problem, prm, scan, scanned=None):
     return _distinct(solutions), failure
 
 
-def _stiff_guesses(prm, lnT_top, mismatch, smoothing):
+def _stiff_guesses(prm, ln_T_top, mismatch, smoothing):
     """Roots hidden where the fixed-step scan failed, found with the stiff integrator.
 
     Under the asymptotic free surface a cold top has a tail whose e-folding
@@ -215,10 +215,10 @@ def _stiff_guesses(prm, lnT_top, mismatch, smoothing):
             if (i - k >= 0 and not bad[i - k]) or (i + k < bad.size and not bad[i + k]):
                 edges.add(int(i))
     for i in sorted(edges):
-        shot = shooting.shoot(prm, float(lnT_top[i]), smoothing=smoothing, max_evaluations=5000)
+        shot = shooting.shoot(prm, float(ln_T_top[i]), smoothing=smoothing, max_evaluations=5000)
         m[i] = np.nan if shot is None else shot.mismatch
     out = []
-    for i, j in shooting.bracket_roots(lnT_top, m):
+    for i, j in shooting.bracket_roots(ln_T_top, m):
         if not (bad[i] or bad[j]):
             continue
         from scipy.optimize import brentq
@@ -228,12 +228,12 @@ def _stiff_guesses(prm, lnT_top, mismatch, smoothing):
             return np.nan if shot is None else shot.mismatch
 
         try:
-            root = brentq(f, lnT_top[i], lnT_top[j], xtol=1e-10)
+            root = brentq(f, ln_T_top[i], ln_T_top[j], xtol=1e-10)
         except (ValueError, RuntimeError):
             continue  # a shot inside the bracket failed: no usable root here
         shot = shooting.shoot(prm, root, smoothing=smoothing, max_evaluations=5000)
         if shot is not None:
-            out.append((shot.lnT_top, shot.at))
+            out.append((shot.ln_T_top, shot.at))
     return out
 
 
@@ -255,9 +255,9 @@ def _solve_picard(case, problem, prm, start, scan):
                         f"f4 = {str(prm.include_f4).lower()}")
     grid = problem.grid
     smoothing = problem.options.lock_smoothing
-    lnT_top, mismatch, paths = shooting.refined_scan(
+    ln_T_top, mismatch, paths = shooting.refined_scan(
         prm, np.linspace(*scan["lnT_range"], scan["n_scan"]), scan["n_steps"], smoothing)
-    guesses = shooting.bracket_profiles(prm, lnT_top, mismatch, paths, grid.Y, smoothing, scan["n_steps"])
+    guesses = shooting.bracket_profiles(prm, ln_T_top, mismatch, paths, grid.Y, smoothing, scan["n_steps"])
     if not guesses:
         raise SolverError(f"no starting guess: the surface-temperature scan bracketed no root; {_describe(prm)}",
                           parameters=prm)
@@ -343,7 +343,7 @@ def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Sol
     if grids.refined_counts(n)[1] > GRID_POINTS_RANGE[1]:
         return sol  # the finest grid would pass the residual's round-off floor: the n-point answer, as such
     T_top = float(sol.T_star[-1])
-    x, grid = sol.state, ds.Grid(sol.Y)
+    x, grid = sol.state, disc.Grid(sol.Y)
     levels, iterations = [], 0
     for m in (n, *grids.refined_counts(n)):
         target = grids.solve_grid(prm, m, T_top)
@@ -429,7 +429,7 @@ def solve(case, *, theta_deg=None, H_over_d=None, start=None, grid_points=None,
         if condition(prm).thin_top_layer:
             n_uniform = int(grid_points or case.numerics.grid_points)
             problem = DiscreteProblem(prm, clustered_grid(prm, initial.T_star[-1], n_uniform), problem.options)
-        x0 = interpolate_state(initial.state, ds.Grid(initial.Y), problem.grid, prm)
+        x0 = interpolate_state(initial.state, disc.Grid(initial.Y), problem.grid, prm)
         result = problem.solve(x0)
         if not result.converged:
             raise SolverError(

@@ -9,7 +9,7 @@ import numpy as np
 from .model import equations as eq
 from .model import free_surface
 from .model.parameters import FlowParameters
-from .numerics import discretisation as ds
+from .numerics import discretisation as disc
 
 #: Regime labels, from loosest to most rigid (docs/model.md §9).
 REGIMES = ("loose, collisional", "dense, sheared", "block on shear layer", "sliding block")
@@ -364,9 +364,9 @@ class Solution:
         }
 
 
-def solution_from_state(x, grid: ds.Grid, prm: FlowParameters, **meta) -> Solution:
+def solution_from_state(x, grid: disc.Grid, prm: FlowParameters, **meta) -> Solution:
     """Build a :class:`Solution` from a discrete state vector."""
-    u, lnT, G, Sigma, z = ds.split(np.asarray(x, float))
+    u, lnT, G, Sigma, z = disc.split(np.asarray(x, float))
     nu = eq.volume_fraction_from_logit(z, prm.nu0)
     T = np.exp(lnT)
     return Solution(

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .api import find_solutions_at_depths
-from .numerics import discretisation as ds
+from .numerics import discretisation as disc
 from .numerics.continuation import Continuation, Event, Point
 from .numerics.family import ChuteFamily
 from .numerics.grids import TRACE_CLUSTER_RATIO, TRACE_TOP_CELL, trace_grid  # noqa: F401 (grid policy: numerics.grids)
@@ -102,7 +102,7 @@ def state_distance(x, y):
     scale for all would hide differences in u*.
     """
     return float(max(np.max(np.abs(a - b)) / (1.0 + max(np.max(np.abs(a)), np.max(np.abs(b))))
-                     for a, b in zip(ds.split(np.asarray(x)), ds.split(np.asarray(y)))))
+                     for a, b in zip(disc.split(np.asarray(x)), disc.split(np.asarray(y)))))
 
 
 def curve_crossings(cont: Continuation, curve: "Curve", p, p_tol=P_TOL, near=None):
@@ -310,7 +310,7 @@ def _on_trace_grid(seed, family: ChuteFamily, case):
     """A seed solution re-converged on the trace's grid (None if that fails)."""
     from .numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 
-    seed_grid = ds.Grid(seed.Y)
+    seed_grid = disc.Grid(seed.Y)
     if seed_grid == family.grid:
         return seed.state
     prm = family.prm.with_depth(seed.H_over_d)

@@ -703,15 +703,15 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
 
     case = checked_arguments("compare", case, grid_points=grid_points)
     jobs = _positive_int("compare", "jobs", jobs)
-    ds = _data("compare", data, case)
+    measured = _data("compare", data, case)
     prof = _data("compare", profiles, case, profiles=True) if profiles is not None else None
     n = _grid("compare", case, grid_points)
-    holdups = list(ds.frame["m_T_star"])
+    holdups = list(measured.frame["m_T_star"])
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
     hd = _data_hd_range("compare", hd_range, case, holdups)
     note = _reporter(progress)
-    thetas = ds.thetas
+    thetas = measured.thetas
     note(f"tracing {case.name} at {len(thetas)} inclination(s)")
     results = curves_for(case, thetas, hd, n, jobs=jobs, scheduler=_scheduler("compare", scheduler, case),
                          progress=lambda th, done, total: note(Step(f"traced θ = {th:g}° ({done} of {total})",
@@ -719,8 +719,8 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
     if all(r is None for r in results.values()):
         raise SolverError(f"no computed curve could be traced at θ = {', '.join(f'{t:g}' for t in thetas)}° "
                           f"(H/d {hd[0]:g}–{hd[1]:g}, N = {n}); nothing written")
-    note(f"compare {case.name}: comparing {len(ds.frame)} points with the traced curves")
-    rows = compare_points(ds.frame, results, case.base.wall_friction_angle_deg)
+    note(f"compare {case.name}: comparing {len(measured.frame)} points with the traced curves")
+    rows = compare_points(measured.frame, results, case.base.wall_friction_angle_deg)
     metric = metrics(rows)
 
     profile_results = []
@@ -740,7 +740,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
             st = located[(th, key, value)]
             profile_results.append({"theta_deg": th, "key": key, "key_value": value, "measured": g,
                                     "states": st, "summary": compare_profile(g, st)})
-    return CompareResult(case=case, data=ds, points=rows, metrics=metric, curves=results, hd_range=hd,
+    return CompareResult(case=case, data=measured, points=rows, metrics=metric, curves=results, hd_range=hd,
                          grid_points=n, profile_data=prof, profile_results=tuple(profile_results))
 
 

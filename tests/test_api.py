@@ -34,7 +34,7 @@ from chutecli.errors import (
     ChuteError,
     SolverError,
 )
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import shooting
 
 N = 81
@@ -150,7 +150,7 @@ def test_find_solutions_returns_distinct_converged_states(rough_states):
         assert s.converged and s.start == "scan" and s.grid_points == N
         assert (s.theta_deg, s.H_over_d) == (pytest.approx(19.0), 10.0)
         # the discrete equations, evaluated by the numpy residual (not the compiled Newton that solved them)
-        r = ds.residual(s.state, ds.Grid(s.Y), s.parameters, case.numerics.lock_smoothing)
+        r = disc.residual(s.state, disc.Grid(s.Y), s.parameters, case.numerics.lock_smoothing)
         assert np.max(np.abs(r)) <= case.numerics.tolerance
 
 

@@ -16,7 +16,7 @@ from scipy.linalg import solve_banded
 import chutecli
 from chutecli.case import apply_overrides
 from chutecli.numerics import banded, compiled
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.steady import interpolate_state
 from kernel_support import kernels, needs_numba
 
@@ -30,7 +30,7 @@ def _states(case, theta, H, n):
     rng = np.random.default_rng(3)
     out = []
     for sol in sols:
-        grid = ds.Grid(np.asarray(sol.Y, float))
+        grid = disc.Grid(np.asarray(sol.Y, float))
         out.append((sol.parameters, sol.state, grid))
         out.append((sol.parameters, sol.state * (1.0 + 1e-3 * rng.standard_normal(sol.state.size)), grid))
     return out
@@ -46,30 +46,30 @@ def test_box_kernel_matches_numpy_residual_and_jacobian(smooth_case, rough_case,
     case = smooth_case if base == "smooth" else rough_case
     case = apply_overrides(case, overrides) if overrides else case
     states = _states(case, theta, H, 41)
-    for grid in (None, ds.Grid.uniform(41), ds.Grid.top_clustered(41, 1e-4)):
+    for grid in (None, disc.Grid.uniform(41), disc.Grid.top_clustered(41, 1e-4)):
         for prm, x0, own in states:
             # on the solution's own grid, and carried to a uniform and a top-clustered one
             x = x0 if grid is None else interpolate_state(x0, own, grid, prm)
             g = own if grid is None else grid
             with kernels(False):
-                F_ref = ds.residual(x, g, prm)
-                _, ab_ref, Fp_ref = ds.residual_and_jacobian(x, g, prm)
+                F_ref = disc.residual(x, g, prm)
+                _, ab_ref, Fp_ref = disc.residual_and_jacobian(x, g, prm)
             with kernels(True):
-                F = ds.residual(x, g, prm)
-                F2, ab, Fp = ds.residual_and_jacobian(x, g, prm)
+                F = disc.residual(x, g, prm)
+                F2, ab, Fp = disc.residual_and_jacobian(x, g, prm)
             scale = np.max(np.abs(F_ref)) + 1e-300
             np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-12 * max(scale, 1.0))
             # the top rows of a numpy condition: real evaluation vs the real part of the complex step
             np.testing.assert_allclose(F, F2, rtol=0, atol=1e-14 * max(scale, 1.0))
             # entrywise, relative to each row's largest entry
-            J_ref = ds.banded_jacobian(g.n_points).to_dense(ab_ref)
-            J = ds.banded_jacobian(g.n_points).to_dense(ab)
+            J_ref = disc.banded_jacobian(g.n_points).to_dense(ab_ref)
+            J = disc.banded_jacobian(g.n_points).to_dense(ab)
             row_scale = np.max(np.abs(J_ref), axis=1, keepdims=True)
             assert np.max(np.abs(J - J_ref) / row_scale) < 1e-11
             np.testing.assert_allclose(Fp, Fp_ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(Fp_ref)))
             # nothing is written outside the band's pattern
             outside = np.ones_like(ab, dtype=bool)
-            pat = ds.banded_jacobian(g.n_points)
+            pat = disc.banded_jacobian(g.n_points)
             outside[pat.band_rows, pat.cols] = False
             assert np.all(ab[outside] == 0.0)
 
@@ -131,9 +131,9 @@ def test_solutions_are_the_same_with_and_without_kernels(smooth_case, rough_case
         np.testing.assert_allclose(b.state, a.state, rtol=1e-8, atol=1e-10)
 
 
-@pytest.mark.parametrize("base, theta, H, lnT_top", [("smooth", 18.0, 40.0, 1.8262595609), ("rough", 19.0, 10.0, -2.0),
+@pytest.mark.parametrize("base, theta, H, ln_T_top", [("smooth", 18.0, 40.0, 1.8262595609), ("rough", 19.0, 10.0, -2.0),
                                                      ("rough", 19.0, 60.0, -20.0)])
-def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rough_case, base, theta, H, lnT_top):
+def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rough_case, base, theta, H, ln_T_top):
     from chutecli.numerics import shooting
 
     case = smooth_case if base == "smooth" else rough_case
@@ -141,14 +141,14 @@ def test_adaptive_shooting_is_the_same_with_and_without_kernels(smooth_case, rou
     shots = {}
     for on in (False, True):
         with kernels(on):
-            shots[on] = shooting.shoot(prm, lnT_top)
+            shots[on] = shooting.shoot(prm, ln_T_top)
     if shots[False] is None:
         assert shots[True] is None
         return
     a, b = shots[False], shots[True]
     # LSODA is deterministic: the same right-hand side values give the same steps
     assert b.solution.nfev == a.solution.nfev
-    for name in ("mismatch", "u_slip", "holdup", "flow_rate"):
+    for name in ("mismatch", "slip_velocity", "holdup", "flow_rate"):
         assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-12, abs=1e-300), name
     Y = np.linspace(0.0, 1.0, 11)
     np.testing.assert_allclose(np.array(b.at(Y)), np.array(a.at(Y)), rtol=1e-12, atol=1e-14)
@@ -177,11 +177,11 @@ def test_every_compiled_function_is_stamped_with_the_digest_of_its_sources():
 def test_kernel_refuses_a_state_that_does_not_fit_the_grid(smooth_case):
     sol = chutecli.solve(smooth_case, grid_points=21)
     with kernels(True):
-        for grid in (ds.Grid.uniform(41), ds.Grid.uniform(11)):
+        for grid in (disc.Grid.uniform(41), disc.Grid.uniform(11)):
             with pytest.raises(ValueError):
-                ds.residual(sol.state, grid, sol.parameters)
+                disc.residual(sol.state, grid, sol.parameters)
             with pytest.raises(ValueError):
-                ds.residual_and_jacobian(sol.state, grid, sol.parameters)
+                disc.residual_and_jacobian(sol.state, grid, sol.parameters)
 
 
 def test_kernel_gives_non_finite_values_where_numpy_does(smooth_case):
@@ -192,7 +192,7 @@ def test_kernel_gives_non_finite_values_where_numpy_does(smooth_case):
     x[4] = 40.0  # z = logit ν at the base
     for on in (False, True):
         with kernels(on):
-            F, ab, Fp = ds.residual_and_jacobian(x, ds.Grid.uniform(21), sol.parameters)
+            F, ab, Fp = disc.residual_and_jacobian(x, disc.Grid.uniform(21), sol.parameters)
             assert not (np.all(np.isfinite(F)) and np.all(np.isfinite(ab)))
 
 

@@ -14,7 +14,7 @@ import pytest
 import chutecli
 from chutecli.case import apply_overrides
 from chutecli.numerics import shooting
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.newton import NEWTON_DEFAULTS, newton
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
 from kernel_support import kernels, needs_numba
@@ -30,7 +30,7 @@ pytestmark = needs_numba
 
 def python_loop(problem, x0, min_damping=NEWTON_DEFAULTS["min_damping"]):
     """The reference: the Python loop of numerics/newton.py on the same problem (kernels on)."""
-    return newton(x0, problem.evaluate, problem.residual, ds.BANDWIDTH, tol=problem.options.tol,
+    return newton(x0, problem.evaluate, problem.residual, disc.BANDWIDTH, tol=problem.options.tol,
                   maxiter=problem.options.maxiter, max_step=problem._max_step, min_damping=min_damping)
 
 
@@ -74,7 +74,7 @@ def test_same_iterates_from_the_scan_guesses(smooth_case, rough_case, base, over
     case = smooth_case if base == "smooth" else rough_case
     case = apply_overrides(case, overrides) if overrides else case
     prm = case.flow_parameters(theta, hd)
-    grid = ds.Grid.uniform(81) if grid_kind == "uniform" else ds.Grid(np.linspace(0.0, 1.0, 81) ** 1.3)
+    grid = disc.Grid.uniform(81) if grid_kind == "uniform" else disc.Grid(np.linspace(0.0, 1.0, 81) ** 1.3)
     problem = DiscreteProblem(prm, grid, NewtonOptions(tol=1e-10, maxiter=40))
     guesses = scan_guesses(prm, grid)
     assert guesses
@@ -93,7 +93,7 @@ def test_same_iterates_from_the_scan_guesses(smooth_case, rough_case, base, over
 def test_every_outcome_matches(smooth_case):
     """Converged, iteration limit, failed line search, non-finite start: the same result either way."""
     sol = chutecli.solve(smooth_case, grid_points=41)
-    prm, grid = sol.parameters, ds.Grid.uniform(41)
+    prm, grid = sol.parameters, disc.Grid.uniform(41)
     far = sol.state.copy()
     far[1::5] += 3.0       # ln T* three units off everywhere
     far[4::5] -= 2.0
@@ -123,7 +123,7 @@ def test_a_state_at_the_edge_falls_back_to_the_python_loop(smooth_case):
     sol = chutecli.solve(smooth_case, grid_points=21)
     x0 = sol.state.copy()
     x0[4] = 40.0  # z = logit ν at the base: ν(0) = ν0 in floating point
-    problem = DiscreteProblem(sol.parameters, ds.Grid.uniform(21))
+    problem = DiscreteProblem(sol.parameters, disc.Grid.uniform(21))
     with kernels(True):
         ref = python_loop(problem, x0)
         assert_same(problem.solve(x0), ref)
@@ -142,7 +142,7 @@ def test_other_free_surfaces_use_the_python_loop(smooth_case, monkeypatch):
 
     monkeypatch.setattr(cn, "solve", boom)
     with kernels(True):
-        assert DiscreteProblem(sol.parameters, ds.Grid(sol.Y)).solve(sol.state).converged
+        assert DiscreteProblem(sol.parameters, disc.Grid(sol.Y)).solve(sol.state).converged
 
 
 def test_kernels_off_never_calls_the_compiled_loop(smooth_case, monkeypatch):
@@ -162,7 +162,7 @@ def test_huge_iteration_limits_and_bad_step_limits(smooth_case):
     from chutecli.numerics.compiled import newton as cn
 
     sol = chutecli.solve(smooth_case, grid_points=21)
-    grid, x0 = ds.Grid.uniform(21), sol.state * (1 + 1e-3)
+    grid, x0 = disc.Grid.uniform(21), sol.state * (1 + 1e-3)
     with kernels(True):
         assert cn.solve(x0, grid, sol.parameters, 1e-10, cn.MAX_ITERATIONS + 1, None, 1 / 1024) is None
         big = DiscreteProblem(sol.parameters, grid, NewtonOptions(maxiter=10**12))

@@ -115,10 +115,10 @@ def test_refine_root_lands_on_a_root_of_the_adaptive_shot_inside_its_bracket():
     step = shooting.local_spacing(grid, s)
     assert step == pytest.approx(np.diff(grid)[np.clip(np.searchsorted(grid, s), 1, grid.size - 1) - 1])
     shot = shooting.refine_root(prm, s, step)
-    assert shot is not None and abs(shot.lnT_top - s) <= step
+    assert shot is not None and abs(shot.ln_T_top - s) <= step
     scale = np.max(np.abs(mismatch[np.isfinite(mismatch)]))
     assert abs(shot.mismatch) < 1e-6 * scale
-    below, above = (shooting.shoot(prm, shot.lnT_top + d) for d in (-1e-6, 1e-6))
+    below, above = (shooting.shoot(prm, shot.ln_T_top + d) for d in (-1e-6, 1e-6))
     assert below.mismatch * above.mismatch < 0
     # No sign change in a bracket far from every root: no answer rather than a wrong one.
     far = float(grid[np.argmax(np.abs(np.where(np.isfinite(mismatch), mismatch, 0.0)))])

@@ -12,7 +12,7 @@ import pytest
 
 import chutecli
 from chutecli.case import apply_overrides
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions
 
 
@@ -28,7 +28,7 @@ def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, ov
     case = apply_overrides(smooth_case, list(overrides) + ["numerics.richardson=false"])
     sol = chutecli.solve(case, grid_points=21)
     prm = case.flow_parameters()
-    problem = DiscreteProblem(prm, ds.Grid.uniform(21), NewtonOptions(lock_smoothing=smoothing))
+    problem = DiscreteProblem(prm, disc.Grid.uniform(21), NewtonOptions(lock_smoothing=smoothing))
     x = perturbed_state(sol)
     r, ab = problem.evaluate(x)
     J = problem.jacobian.to_dense(ab)
@@ -43,7 +43,7 @@ def test_banded_complex_step_jacobian_matches_finite_differences(smooth_case, ov
     np.testing.assert_allclose(r, problem.residual(x), rtol=0, atol=1e-13 * np.max(np.abs(r)))
     assert np.max(np.abs(J - J_fd)) < 1e-5 * np.max(np.abs(J))
     # nothing outside the declared band
-    lower, upper = ds.BANDWIDTH
+    lower, upper = disc.BANDWIDTH
     i, j = np.nonzero(np.abs(J_fd) > 1e-10 * np.max(np.abs(J_fd)))
     assert np.all(i - j <= lower) and np.all(j - i <= upper)
 
@@ -53,7 +53,7 @@ def test_newton_converges_quadratically(rough_case, backend):
     prm = rough_case.flow_parameters()
     # tol 1e-12: ten times the residual's round-off floor here (1.1-1.2e-13), so that when the
     # iteration stops does not depend on the round-off of the starting state
-    problem = DiscreteProblem(prm, ds.Grid.uniform(161), NewtonOptions(tol=1e-12))
+    problem = DiscreteProblem(prm, disc.Grid.uniform(161), NewtonOptions(tol=1e-12))
     result = problem.solve(perturbed_state(sol, scale=3e-3))
     h = np.array(result.history)
     print("residual history:", ", ".join(f"{v:.2e}" for v in h))

@@ -21,7 +21,7 @@ from chutecli import case as case_mod
 from chutecli.case import apply_overrides
 from chutecli.errors import CaseError
 from chutecli.model.free_surface import FREE_SURFACES, FreeSurface, register
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.steady import DiscreteProblem
 from kernel_support import kernels, needs_numba
 
@@ -120,7 +120,7 @@ def test_newton_runs_the_numpy_loop_and_says_why(fixed_case, smooth_case, monkey
     from chutecli.numerics.compiled import newton as cn
 
     sol = chutecli.solve(fixed_case, grid_points=41)
-    problem = DiscreteProblem(sol.parameters, ds.Grid(sol.Y))
+    problem = DiscreteProblem(sol.parameters, disc.Grid(sol.Y))
     x0 = sol.state + 1e-3  # a few steps away from the solution
 
     def boom(*a, **k):
@@ -133,7 +133,7 @@ def test_newton_runs_the_numpy_loop_and_says_why(fixed_case, smooth_case, monkey
         assert on.converged and on.iterations > 0
         assert on.backend == f"numpy (the compiled kernels do not implement the free surface '{NAME}')"
         fb = chutecli.solve(smooth_case, grid_points=41)
-        assert DiscreteProblem(fb.parameters, ds.Grid(fb.Y)).solve(fb.state).backend == "compiled"
+        assert DiscreteProblem(fb.parameters, disc.Grid(fb.Y)).solve(fb.state).backend == "compiled"
     with kernels(False):
         off = problem.solve(x0)
     # kernels on: the box kernel with this condition's two numpy rows; off: numpy throughout

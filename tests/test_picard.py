@@ -25,7 +25,7 @@ import chutecli
 from chutecli.case import apply_overrides
 from chutecli.model import constitutive as c
 from chutecli.model import equations as eq
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import picard as pc
 from chutecli.numerics.steady import DiscreteProblem
 from chutecli.solution import solution_from_state
@@ -51,7 +51,7 @@ def newton_q(sol):
 
 def run_picard(prm, n, guess_sol, tol, maxiter=LONG_MAXITER):
     """Picard from a perturbed Newton solution (T* × 1.2, u* × 0.9)."""
-    grid = ds.Grid.uniform(n)
+    grid = disc.Grid.uniform(n)
     u0 = np.interp(grid.Y, guess_sol.Y, guess_sol.u_star) * 0.9
     T0 = np.interp(grid.Y, guess_sol.Y, guess_sol.T_star) * 1.2
     t = time.perf_counter()
@@ -211,7 +211,7 @@ def test_momentum_march_matches_node_by_node_march(runs):
 def test_bad_guess_is_reported_not_converged(bad):
     case = chutecli.load_case("cases/jnj1990-smooth.toml").with_flow(theta_deg=16.0, H_over_d=5.0)
     prm = case.flow_parameters()
-    grid = ds.Grid.uniform(81)
+    grid = disc.Grid.uniform(81)
     u0 = np.linspace(0.8, 3.1, 81)
     T0 = np.full(81, 0.6)
     if bad == "nan_T":

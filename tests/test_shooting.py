@@ -85,8 +85,8 @@ def test_base_mismatch_is_the_dimensional_base_conditions(smooth16):
         G_base = (wall_dissipation_ref(nu, T, b["e_w"]) - u_sl * S_c_per_speed * u_sl) / sc.energy_flux / T_star**1.5
         offset = 0.7
         y0 = np.array([math.log(nu / (NU0 - nu)), math.log(T_star), G_base + offset, 0.0])
-        mismatch, u_slip = shooting.base_mismatch(y0, prm)
-        assert u_slip == pytest.approx(u_sl / sc.velocity, rel=1e-9)
+        mismatch, slip_velocity = shooting.base_mismatch(y0, prm)
+        assert slip_velocity == pytest.approx(u_sl / sc.velocity, rel=1e-9)
         assert mismatch == pytest.approx(offset / prm.A**2, rel=1e-7)
 
 
@@ -167,8 +167,8 @@ def test_bracket_profiles_blend_the_bracketing_paths(rough19):
     for (i, j), (s, z, lnT, Gs, u) in zip(shooting.bracket_roots(grid, mismatch), guesses):
         assert grid[i] <= s <= grid[j]
         assert lnT[-1] == pytest.approx(s, abs=1e-12)
-        _, u_slip = shooting.base_mismatch(np.array([z[0], lnT[0], Gs[0], 0.0]), rough19)
-        assert u[0] == pytest.approx(float(u_slip), rel=1e-12)
+        _, slip_velocity = shooting.base_mismatch(np.array([z[0], lnT[0], Gs[0], 0.0]), rough19)
+        assert u[0] == pytest.approx(float(slip_velocity), rel=1e-12)
         assert np.all(np.isfinite(np.concatenate([z, lnT, Gs, u])))
 
 
@@ -186,13 +186,13 @@ def test_a_root_is_a_sign_change_of_single_shots(smooth16, smooth_root, rough19)
     """Brent's root (xtol 1e-10) with shots of opposite sign 1e-7 either side; rough 19° has three,
     ascending."""
     prm, _ = smooth16
-    s = smooth_root.lnT_top
+    s = smooth_root.ln_T_top
     below, above = shooting.shoot(prm, s - 1e-7), shooting.shoot(prm, s + 1e-7)
     assert below.mismatch * above.mismatch < 0
     roots = shooting.find_roots(rough19)
-    assert len(roots) == 3 and [r.lnT_top for r in roots] == sorted(r.lnT_top for r in roots)
+    assert len(roots) == 3 and [r.ln_T_top for r in roots] == sorted(r.ln_T_top for r in roots)
     for r in roots:
-        lo, hi = shooting.shoot(rough19, r.lnT_top - 1e-7), shooting.shoot(rough19, r.lnT_top + 1e-7)
+        lo, hi = shooting.shoot(rough19, r.ln_T_top - 1e-7), shooting.shoot(rough19, r.ln_T_top + 1e-7)
         assert lo.mismatch * hi.mismatch < 0
 
 
@@ -212,13 +212,13 @@ def test_shot_balances_the_weight_and_integrates_its_totals(smooth16, smooth_roo
     assert Sigma[0] - Sigma[-1] == pytest.approx(holdup, rel=1e-6)
     assert shot.holdup == pytest.approx(holdup, rel=1e-7)
     assert shot.flow_rate == pytest.approx(flow, rel=1e-7)
-    assert shot.u_slip == pytest.approx(u[0], rel=1e-12)
+    assert shot.slip_velocity == pytest.approx(u[0], rel=1e-12)
     assert abs(shot.mismatch) < 1e-6 * abs(shooting.base_mismatch(np.array([z[0], lnT[0], 0.0, 0.0]), prm)[0])
 
 
 def test_the_fixed_step_scan_and_the_adaptive_shot_agree_in_sign(smooth16, smooth_root):
     prm, _ = smooth16
-    s = smooth_root.lnT_top
+    s = smooth_root.ln_T_top
     around = s + np.array([-0.3, -0.05, -0.01, 0.01, 0.05, 0.3])
     m = shooting.scan(prm, around)
     shots = [shooting.shoot(prm, v).mismatch for v in around]

@@ -19,7 +19,7 @@ from scipy.integrate import simpson
 
 import chutecli
 from chutecli.case import apply_overrides
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.solution import (
     REGIMES,
     Solution,
@@ -187,7 +187,7 @@ def test_solution_from_state_reads_the_five_fields(prm):
     """The state holds (u*, ln T*, G, Σ, z) per node, z = ln(ν/(ν0 − ν)) and G = F/T*^{3/2}."""
     Y = np.linspace(0.0, 1.0, 9)
     u, lnT, Gs, Sigma, z = 1 + Y, -1 + Y, 0.1 * Y, 2 - Y, 0.5 - 3 * Y
-    sol = solution_from_state(ds.join(u, lnT, Gs, Sigma, z), ds.Grid(Y), prm, case_name="x", start="test",
+    sol = solution_from_state(disc.join(u, lnT, Gs, Sigma, z), disc.Grid(Y), prm, case_name="x", start="test",
                               converged=True, residual_norm=0.0, iterations=0)
     np.testing.assert_allclose(sol.nu, NU0 * np.exp(z) / (1 + np.exp(z)), rtol=1e-14)
     np.testing.assert_allclose(sol.T_star, np.exp(lnT), rtol=1e-14)

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from chutecli import tracing
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.continuation import Point
 
 def _state(u=0.0, lnT=0.0, G=0.0, Sigma=0.0, z=0.0, n=5):
     one = np.ones(n)
-    return ds.join(u * one, lnT * one, G * one, Sigma * one, z * one)
+    return disc.join(u * one, lnT * one, G * one, Sigma * one, z * one)
 
 
 def _curve(ps, x=None):

@@ -14,7 +14,7 @@ CASES = ROOT / "cases"
 
 from chutecli import api
 from chutecli.model import equations as eq
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import picard as pc
 from chutecli.numerics import shooting
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
@@ -117,7 +117,7 @@ def mdot_picard(prm, grid, result):
 
 
 def lnT_top_state(x):
-    return float(ds.split(np.asarray(x, float))[1][-1])
+    return float(disc.split(np.asarray(x, float))[1][-1])
 
 
 def scan_guesses(prm, grid):

@@ -7,7 +7,7 @@ import time
 
 import chutecli
 import numpy as np
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import picard as pc
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
 
@@ -38,7 +38,7 @@ def section1(opts):
     for base, fname, theta, hd in SECTION1_CASES:
         case = chutecli.load_case(CASES / fname).with_flow(theta_deg=theta, H_over_d=hd)
         prm = case.flow_parameters()
-        grid = ds.Grid.uniform(N_PAPER)
+        grid = disc.Grid.uniform(N_PAPER)
         u0, lnT0, G0, z0, info = loose_guess(prm, grid, case.numerics.tolerance)
         T0 = np.exp(lnT0)
         x0 = state_from_profiles(prm, u0, lnT0, G0, z0)

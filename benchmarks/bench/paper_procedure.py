@@ -8,7 +8,7 @@ import time
 import chutecli
 import numpy as np
 from chutecli.analysis.branches import stability_from_slopes
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import picard as pc
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
@@ -55,7 +55,7 @@ def traced_solutions_at(trace, cont, p):
 def section2(opts):
     log("\n## 2. The paper's procedure along the smooth 16° curve vs Newton with continuation (N = 81)")
     case = chutecli.load_case(CASES / "jnj1990-smooth.toml").with_flow(theta_deg=16.0, H_over_d=1.0)
-    grid = ds.Grid.uniform(N_PAPER)
+    grid = disc.Grid.uniform(N_PAPER)
     # Newton with continuation: the whole curve, through its folds
     t = time.perf_counter()
     trace = trace_inclination(case, 16.0, (1.0, 60.0), N_PAPER)
@@ -151,7 +151,7 @@ def section2(opts):
                 row["sheets_here"] = sorted({f["sheet"] for f in traced})
                 row["gap_fixed_point_vs_newton"] = abs(q_fp - q_n) / abs(q_n) if np.isfinite(q_fp) else None
                 # Newton's own discretisation error at N = 81 (Richardson with N = 161)
-                g161 = ds.Grid.uniform(2 * N_PAPER - 1)
+                g161 = disc.Grid.uniform(2 * N_PAPER - 1)
                 n161 = DiscreteProblem(prm, g161, NewtonOptions(tol=case.numerics.tolerance)).solve(
                     interpolate_state(match["x"], grid, g161, prm))
                 if n161.converged:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import chutecli
 import numpy as np
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
 
 from .common import SCALING_N, log, loose_guess, ms, stats, table, time_repeats
@@ -20,7 +20,7 @@ def section4(opts):
     prm = case.flow_parameters()
     rows, out = [], []
     for n in SCALING_N:
-        grid = ds.Grid.uniform(n)
+        grid = disc.Grid.uniform(n)
         u, lnT, G, z, _ = loose_guess(prm, grid)
         x0 = state_from_profiles(prm, u, lnT, G, z)
         problem = DiscreteProblem(prm, grid, NewtonOptions(tol=case.numerics.tolerance))

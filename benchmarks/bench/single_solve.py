@@ -9,7 +9,7 @@ import numpy as np
 from chutecli import api
 from chutecli.analysis import accuracy
 from chutecli.numerics import compiled
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, state_from_profiles
@@ -47,14 +47,14 @@ def section0(opts):
                      len(ts), "set_scan_threads(1), as in a --jobs worker"])
     # the scan alone
     prm = case.flow_parameters()
-    grid81 = ds.Grid.uniform(N_PAPER)
+    grid81 = disc.Grid.uniform(N_PAPER)
     ts, _ = time_repeats(lambda: scan_guesses(prm, grid81), opts.cold_repeats)
     res["scan_only"] = stats(ts)
     rows.append(["  of which: surface-temperature scan + brackets", ms(np.median(ts)), len(ts),
                  f"{api.SCAN_DEFAULTS['n_scan']} surface temperatures × {api.SCAN_DEFAULTS['n_steps']} RK4 steps"])
     # Newton from the scan guess
     for n in (N_PAPER, case.numerics.grid_points):
-        grid = ds.Grid.uniform(n)
+        grid = disc.Grid.uniform(n)
         u, lnT, G, z, info = loose_guess(prm, grid)
         x0 = state_from_profiles(prm, u, lnT, G, z)
         problem = DiscreteProblem(prm, grid, NewtonOptions(tol=case.numerics.tolerance,
@@ -87,7 +87,7 @@ def section0(opts):
     pieces = {
         "residual (real, one evaluation)": lambda: problem.residual(x),
         f"residual + banded Jacobian ({how})": lambda: problem.evaluate(x),
-        f"banded LU factor + solve ({lu}, 5N unknowns)": lambda: banded.solve(ab, ds.BANDWIDTH, -r),
+        f"banded LU factor + solve ({lu}, 5N unknowns)": lambda: banded.solve(ab, disc.BANDWIDTH, -r),
     }
     res["newton_iteration_pieces_N81"] = {}
     for name, fn in pieces.items():
@@ -113,7 +113,7 @@ def section0(opts):
 
 def converged_point(prm, n):
     """A converged Newton state at N = n (smooth-16° default case), from the scan guess."""
-    grid = ds.Grid.uniform(n)
+    grid = disc.Grid.uniform(n)
     u, lnT, G, z, _ = loose_guess(prm, grid)
     r = DiscreteProblem(prm, grid, NewtonOptions(tol=1e-10)).solve(state_from_profiles(prm, u, lnT, G, z))
     if not r.converged:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.free_surface import condition
-from ..numerics import discretisation as ds
+from ..numerics import discretisation as disc
 from ..numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from ..api import _problem
 from ..numerics.grids import clustered_grid, trace_grid
@@ -102,7 +102,7 @@ def unavailable(grid_points: int, reason: str, coarse_grid_points: int = 0) -> G
     return GridErrorEstimate(int(grid_points), int(coarse_grid_points), {}, reason)
 
 
-def grid_error(sol: Solution, coarse: ds.Grid, ratio: float, grid_points: int,
+def grid_error(sol: Solution, coarse: disc.Grid, ratio: float, grid_points: int,
                options: NewtonOptions | None = None, coarse_grid_points: int | None = None) -> GridErrorEstimate:
     """Estimate the discretisation error of a converged Newton solution.
 
@@ -126,7 +126,7 @@ def grid_error(sol: Solution, coarse: ds.Grid, ratio: float, grid_points: int,
     n_c = coarse.n_points if coarse_grid_points is None else int(coarse_grid_points)
     if sol.state is None:
         return unavailable(grid_points, "the solution carries no state", n_c)
-    x0 = interpolate_state(sol.state, ds.Grid(sol.Y), coarse, sol.parameters)
+    x0 = interpolate_state(sol.state, disc.Grid(sol.Y), coarse, sol.parameters)
     result = DiscreteProblem(sol.parameters, coarse, options or NewtonOptions()).solve(x0)
     if not result.converged:
         return unavailable(grid_points, f"the solve on the coarse grid ({coarse.n_points} points) did not converge "
@@ -186,5 +186,5 @@ def discretisation_error(case, sol: Solution, grid_points=None, traced=False):
     elif condition(prm).thin_top_layer:
         coarse = clustered_grid(prm, float(sol.T_star[-1]), n_c)
     else:
-        coarse = ds.Grid.uniform(n_c)
+        coarse = disc.Grid.uniform(n_c)
     return grid_error(sol, coarse, ratio, n, _problem(case, prm, n).options, n_c)

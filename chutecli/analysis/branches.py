@@ -115,8 +115,8 @@ def split_branches(curves):
     return out
 
 
-def crossing(branch: Branch, mdot):
-    """(m_T*, H/d, index) where ṁ* = mdot on this branch, or None.
+def crossing(branch: Branch, flow_rate):
+    """(m_T*, H/d, index) where ṁ* = flow_rate on this branch, or None.
 
     On a branch ṁ* and m_T* are monotone along the curve, so there is at
     most one crossing; it is interpolated linearly between traced points
@@ -126,8 +126,8 @@ def crossing(branch: Branch, mdot):
     m = branch.values("holdup")
     p = np.array([pt.p for pt in branch.points])
     for i in range(len(q) - 1):
-        if (q[i] - mdot) * (q[i + 1] - mdot) <= 0.0 and q[i] != q[i + 1]:
-            w = (mdot - q[i]) / (q[i + 1] - q[i])
+        if (q[i] - flow_rate) * (q[i + 1] - flow_rate) <= 0.0 and q[i] != q[i + 1]:
+            w = (flow_rate - q[i]) / (q[i + 1] - q[i])
             return m[i] + w * (m[i + 1] - m[i]), float(np.exp(p[i] + w * (p[i + 1] - p[i]))), i
     return None
 

@@ -43,7 +43,7 @@ class InclinationResult:
     branches: list  # dicts, one per branch
     jumps: list  # dicts, one per forced jump (jumps.csv)
     events: list  # dicts, one per located fold / extremum
-    intervals: list  # (mdot_lo, mdot_hi, n_stable_states)
+    intervals: list  # (ṁ* low, ṁ* high, number of stable states)
     gaps: list  # (H/d from, H/d to) with no solution found
     curves: list  # dicts: per curve H/d span and why each end stopped
     seconds: float = 0.0

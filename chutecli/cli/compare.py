@@ -69,35 +69,36 @@ def compare(
     if scheduler is not None:
         case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     target, where = _target(out_dir, case, "-compare")
-    ds = _read_data(data, case)
+    measured = _read_data(data, case)
     prof = _read_data(profiles, case, profiles=True) if profiles is not None else None
     n = int(_grid_points(grid_points) or case.numerics.grid_points)
-    holdups = list(ds.frame["m_T_star"])
+    holdups = list(measured.frame["m_T_star"])
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
     hd_range = _data_hd_range(hd, case, holdups)
     with _writing(target, where):
-        _warn_bases(ds, case)
-        err.print(ds.describe(), highlight=False, soft_wrap=True)
-        _compare_into(case, ds, prof, n, hd_range, jobs, target, plot)
+        _warn_bases(measured, case)
+        err.print(measured.describe(), highlight=False, soft_wrap=True)
+        _compare_into(case, measured, prof, n, hd_range, jobs, target, plot)
 
 
-def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
+def _compare_into(case, measured, prof, n, hd_range, jobs, target, plot):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ..workflows import compare as compare_with
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True) as bar:
-        task = bar.add_task(f"tracing {case.name} at {len(ds.thetas)} inclination(s){_first_run_hint(progress=True)}",
-                            total=len(ds.thetas))
+        n_thetas = len(measured.thetas)
+        task = bar.add_task(f"tracing {case.name} at {n_thetas} inclination(s){_first_run_hint(progress=True)}",
+                            total=n_thetas)
 
         def note(msg):
             if getattr(msg, "done", None) is not None:
                 bar.update(task, completed=msg.done, description=str(msg))
             _stage(str(msg))
         try:
-            result = compare_with(case, ds, prof, hd_range=hd_range, grid_points=n, jobs=jobs, progress=note)
+            result = compare_with(case, measured, prof, hd_range=hd_range, grid_points=n, jobs=jobs, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:
@@ -105,7 +106,7 @@ def _compare_into(case, ds, prof, n, hd_range, jobs, target, plot):
     rows, metric, results = result.points, result.metrics, result.curves
     profile_results = list(result.profile_results) if prof is not None else None
     written = result.to_files(target, plot=plot and case.output.plot)
-    _synthetic_note(ds)
+    _synthetic_note(measured)
     out.print(_metrics_table(f"{case.name}: data against computed curves (N = {n}, H/d {hd_range[0]:.3g}–"
                              f"{hd_range[1]:.3g})", metric))
     missing = [t for t, r in results.items() if r is None]

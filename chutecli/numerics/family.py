@@ -13,25 +13,25 @@ import numpy as np
 from ..model import equations as eq
 from ..model import free_surface
 from ..model.parameters import FlowParameters
-from . import discretisation as ds
+from . import discretisation as disc
 
 class ChuteFamily:
     """Residual, Jacobian and monitored functionals in (x, p = ln H/d)."""
 
-    bandwidth = ds.BANDWIDTH
+    bandwidth = disc.BANDWIDTH
 
-    def __init__(self, prm: FlowParameters, grid: ds.Grid, smoothing: float = 0.0):
+    def __init__(self, prm: FlowParameters, grid: disc.Grid, smoothing: float = 0.0):
         self.prm = prm
         self.grid = grid
         self.smoothing = smoothing
-        self.n = ds.NFIELDS * grid.n_points
+        self.n = disc.NFIELDS * grid.n_points
         scale = np.array([1.0, 1.0, 0.0, 0.0, 1.0])
         # Each node counts with its local spacing max(h_left, h_right), so the
         # many nodes of a grid clustered at the top (a sliver of the depth) do
         # not dominate the arclength; on a uniform grid every node gets 1/N.
         h = grid.h
         q = np.maximum(np.concatenate([[h[0]], h]), np.concatenate([h, [h[-1]]]))
-        node = np.repeat(q / q.sum(), ds.NFIELDS) / ds.NFIELDS
+        node = np.repeat(q / q.sum(), disc.NFIELDS) / disc.NFIELDS
         self._field_scale = np.tile(scale, grid.n_points) * node
         self._is_depth_scaled = np.tile(1.0 - scale, grid.n_points) * node
 
@@ -40,11 +40,11 @@ class ChuteFamily:
         return self.prm.at_depth(np.exp(p))
 
     def residual(self, x, p):
-        return ds.residual(x, self.grid, self.parameters(p), self.smoothing)
+        return disc.residual(x, self.grid, self.parameters(p), self.smoothing)
 
     def jacobian(self, x, p):
-        """(F, F_x in band storage, F_p) at real (x, p); see :func:`ds.residual_and_jacobian`."""
-        return ds.residual_and_jacobian(x, self.grid, self.parameters(p), self.smoothing)
+        """(F, F_x in band storage, F_p) at real (x, p); see :func:`disc.residual_and_jacobian`."""
+        return disc.residual_and_jacobian(x, self.grid, self.parameters(p), self.smoothing)
 
     def weights(self, x, p):
         """Arclength weights: G and Σ grow like H/d, so they are measured relative to it."""
@@ -53,7 +53,7 @@ class ChuteFamily:
 
     def functionals(self, x, p):
         """m_T* and ṁ* (docs/model.md §6), complex-safe for directional derivatives."""
-        u, lnT, G, Sigma, z = ds.split(x)
+        u, lnT, G, Sigma, z = disc.split(x)
         nu = eq.volume_fraction_from_logit(z, self.prm.nu0)
         A = np.exp(p)
         Y = self.grid.Y
@@ -68,5 +68,5 @@ class ChuteFamily:
         }
 
     def max_volume_fraction(self, x):
-        z = ds.split(x)[4]
+        z = disc.split(x)[4]
         return float(np.max(eq.volume_fraction_from_logit(z, self.prm.nu0)))

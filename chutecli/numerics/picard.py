@@ -88,7 +88,7 @@ from ..model import constitutive as c
 from ..model import equations as eq
 from ..model.parameters import FlowParameters
 from . import banded
-from . import discretisation as ds
+from . import discretisation as disc
 
 PICARD_DEFAULTS = {"relaxation": 0.2, "tol": 1e-4, "maxiter": 20000}
 
@@ -293,7 +293,7 @@ def _solve_linear(fr: _Frozen, u_old, h):
     return u_new, T_new
 
 
-def picard_update(prm: FlowParameters, grid: ds.Grid, u, T, nu_guess=None):
+def picard_update(prm: FlowParameters, grid: disc.Grid, u, T, nu_guess=None):
     """One unrelaxed Picard step: the solution (u, T) of the linearised 2N equations at (u, T).
 
     Returns (u_solution, T_solution, ν, Σ), with ν, Σ from the momentum march at T.
@@ -305,7 +305,7 @@ def picard_update(prm: FlowParameters, grid: ds.Grid, u, T, nu_guess=None):
     return u_sol, T_sol, nu, Sigma
 
 
-def _uniform_spacing(grid: ds.Grid) -> float:
+def _uniform_spacing(grid: disc.Grid) -> float:
     h = np.diff(grid.Y)
     if not np.allclose(h, h[0], rtol=1e-10, atol=0.0):
         raise ValueError("the paper's scheme uses equally spaced points: pass Grid.uniform(N)")
@@ -316,7 +316,7 @@ def _relative_change(new, old, floor):
     return float(np.max(np.abs(new - old) / np.maximum(np.abs(new), floor)))
 
 
-def picard_solve(prm: FlowParameters, grid: ds.Grid, u0, T0, relaxation=PICARD_DEFAULTS["relaxation"],
+def picard_solve(prm: FlowParameters, grid: disc.Grid, u0, T0, relaxation=PICARD_DEFAULTS["relaxation"],
                  tol=PICARD_DEFAULTS["tol"], maxiter=PICARD_DEFAULTS["maxiter"],
                  callback: Callable | None = None) -> PicardResult:
     """The paper's under-relaxed Picard iteration (docs/model.md §7) from (u0, T0).
@@ -397,7 +397,7 @@ def picard_solve(prm: FlowParameters, grid: ds.Grid, u0, T0, relaxation=PICARD_D
 
 
 def picard_state(result: PicardResult, prm: FlowParameters) -> np.ndarray:
-    """Newton-layout state ``ds.join(u, lnT, G, Σ, z)`` of a Picard result.
+    """Newton-layout state ``disc.join(u, lnT, G, Σ, z)`` of a Picard result.
 
     G = F/T*^{3/2} with F = f3 T*^½ dT*/dY (f4 = 0) at the nodes, obtained
     from the discrete energy balance of the Picard scheme: F(0) from (3.5)
@@ -419,4 +419,4 @@ def picard_state(result: PicardResult, prm: FlowParameters) -> np.ndarray:
     F = F0 + np.concatenate([[0.0], np.cumsum(0.5 * np.diff(Y) * (source[1:] + source[:-1]))])
     G = F / T32
     z = eq.logit_from_volume_fraction(nu, prm.nu0)
-    return ds.join(u, np.log(T), G, Sigma, z)
+    return disc.join(u, np.log(T), G, Sigma, z)

@@ -40,27 +40,27 @@ def _derivatives(y, prm: FlowParameters, smoothing=0.0):
     return np.stack(eq.profile_derivatives(y[0], y[1], y[2], prm, smoothing))
 
 
-def surface_state(lnT_top, prm: FlowParameters):
+def surface_state(ln_T_top, prm: FlowParameters):
     """(z, ln T*, G, u_rel) at Y = 1 for given ln T*(1), from the free-surface condition.
 
     ``condition(prm).surface_values``; e.g. force balance: ν(1) from (3.11)
     with (3.7), zero flux (3.6); asymptotic: ν(1) = ν⁰ and the asymptote's
     temperature gradient.
     """
-    lnT_top = np.asarray(lnT_top, float)
+    ln_T_top = np.asarray(ln_T_top, float)
     surface = condition(prm)
     if compiled.enabled() and surface.compiled:
         # the kernels' built-in condition (force balance), compiled: its vectorised root-finding is a third
         # of a cold solve
         from .compiled.scan import depthless_parameters, surface_volume_fractions
 
-        T = np.ascontiguousarray(np.exp(lnT_top), dtype=float).reshape(-1)
-        nu1 = surface_volume_fractions(T, depthless_parameters(prm)).reshape(lnT_top.shape)
+        T = np.ascontiguousarray(np.exp(ln_T_top), dtype=float).reshape(-1)
+        nu1 = surface_volume_fractions(T, depthless_parameters(prm)).reshape(ln_T_top.shape)
         G1 = np.zeros_like(nu1)
     else:
-        nu1, G1 = surface.surface_values(np.exp(lnT_top), prm)
+        nu1, G1 = surface.surface_values(np.exp(ln_T_top), prm)
     z1 = eq.logit_from_volume_fraction(nu1, prm.nu0)
-    return np.stack([z1, lnT_top, G1, np.zeros_like(lnT_top)])
+    return np.stack([z1, ln_T_top, G1, np.zeros_like(ln_T_top)])
 
 
 def base_mismatch(y0, prm: FlowParameters, smoothing=0.0):
@@ -71,9 +71,9 @@ def base_mismatch(y0, prm: FlowParameters, smoothing=0.0):
     z, lnT, G, _ = y0
     nu = eq.volume_fraction_from_logit(z, prm.nu0)
     T = np.exp(lnT)
-    u_slip = eq.slip_velocity(nu, T, prm, smoothing)
-    g_base = eq.base_scaled_energy_flux(nu, T, u_slip, prm)
-    return (G - g_base) / prm.A**2, u_slip
+    slip_velocity = eq.slip_velocity(nu, T, prm, smoothing)
+    g_base = eq.base_scaled_energy_flux(nu, T, slip_velocity, prm)
+    return (G - g_base) / prm.A**2, slip_velocity
 
 
 #: First RK4 step below Y = 1 under a condition with a thin top layer (the asymptotic surface).
@@ -101,7 +101,7 @@ def scan_heights(prm: FlowParameters, n_steps=400):
     return 1.0 - np.concatenate([[0.0], np.cumsum(steps)])
 
 
-def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=False):
+def scan(prm: FlowParameters, ln_T_top, n_steps=400, smoothing=0.0, return_paths=False):
     """Shoot from many surface temperatures at once (vectorised RK4).
 
     The RK4 loop runs in the compiled kernel :func:`.compiled.scan.rk4_scan`
@@ -109,7 +109,7 @@ def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=
 
     Parameters
     ----------
-    lnT_top : array_like
+    ln_T_top : array_like
         Values of ln T*(1) [dimensionless].
     n_steps : int
         Fixed RK4 steps from Y = 1 to Y = 0 (see :func:`scan_heights`).
@@ -121,10 +121,10 @@ def scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, return_paths=
     mismatch : ndarray
         Residual of (3.5) over A² for each ln T*(1); NaN where the integration
         left the physical range (T* or ν over/underflowing).
-    paths : ndarray, shape (steps + 1, 4, len(lnT_top)), if ``return_paths``
+    paths : ndarray, shape (steps + 1, 4, len(ln_T_top)), if ``return_paths``
         (z, ln T*, G, u*_rel) at the heights :func:`scan_heights`.
     """
-    y = surface_state(lnT_top, prm)
+    y = surface_state(ln_T_top, prm)
     if compiled.enabled():
         return _compiled_scan_from(y, prm, n_steps, smoothing, return_paths)
     heights = scan_heights(prm, n_steps)
@@ -158,7 +158,7 @@ def _compiled_scan_from(y, prm, n_steps, smoothing, return_paths):
     return (mismatch, paths) if return_paths else mismatch
 
 
-def bracket_paths(prm: FlowParameters, lnT_top, mismatch, paths, smoothing=0.0, n_steps=400):
+def bracket_paths(prm: FlowParameters, ln_T_top, mismatch, paths, smoothing=0.0, n_steps=400):
     """Approximate solutions from the scan: one per sign change of the mismatch.
 
     Between the two bracketing surface temperatures the paths are blended
@@ -173,29 +173,29 @@ def bracket_paths(prm: FlowParameters, lnT_top, mismatch, paths, smoothing=0.0, 
     Y_path = scan_heights(prm, n_steps)[::-1]
     column = paths.__getitem__ if isinstance(paths, dict) else (lambda i: paths[:, :, i])
     out = []
-    for i, j in bracket_roots(lnT_top, mismatch):
+    for i, j in bracket_roots(ln_T_top, mismatch):
         p_i, p_j = column(i), column(j)
         if p_i.shape[0] != Y_path.size:
             raise ValueError("paths do not match the scan heights: pass the scan's n_steps")
         w = mismatch[i] / (mismatch[i] - mismatch[j])
         path = ((1.0 - w) * p_i + w * p_j)[::-1]
-        s = (1.0 - w) * lnT_top[i] + w * lnT_top[j]
-        _, u_slip = base_mismatch(path[0], prm, smoothing)
+        s = (1.0 - w) * ln_T_top[i] + w * ln_T_top[j]
+        _, slip_velocity = base_mismatch(path[0], prm, smoothing)
 
-        def profile(Y, path=path, u_slip=float(u_slip)):
+        def profile(Y, path=path, slip_velocity=float(slip_velocity)):
             z, lnT, G, u_rel = (np.interp(Y, Y_path, path[:, k]) for k in range(4))
-            return z, lnT, G, u_rel - path[0, 3] + u_slip
+            return z, lnT, G, u_rel - path[0, 3] + slip_velocity
 
         out.append((float(s), profile))
     return out
 
 
-def bracket_profiles(prm: FlowParameters, lnT_top, mismatch, paths, Y, smoothing=0.0, n_steps=400):
+def bracket_profiles(prm: FlowParameters, ln_T_top, mismatch, paths, Y, smoothing=0.0, n_steps=400):
     """:func:`bracket_paths` evaluated at heights Y: a list of (ln T*(1), z, ln T*, G, u*)."""
-    return [(s, *profile(Y)) for s, profile in bracket_paths(prm, lnT_top, mismatch, paths, smoothing, n_steps)]
+    return [(s, *profile(Y)) for s, profile in bracket_paths(prm, ln_T_top, mismatch, paths, smoothing, n_steps)]
 
 
-def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9, crowded=True):
+def refined_scan(prm: FlowParameters, ln_T_top, n_steps=400, smoothing=0.0, levels=3, points=9, crowded=True):
     """:func:`scan`, then rescan finely wherever a root may hide in a gap.
 
     Some surface temperatures have no trajectory down to the base (T* falls
@@ -207,11 +207,11 @@ def refined_scan(prm: FlowParameters, lnT_top, n_steps=400, smoothing=0.0, level
     of ln|mismatch| (:func:`_refine_bends`) and geometrically towards each
     edge of a NaN region (:func:`_refine_edges`).
 
-    Returns (lnT_top, mismatch, paths), sorted by ln T*(1), where ``paths``
+    Returns (ln_T_top, mismatch, paths), sorted by ln T*(1), where ``paths``
     holds only the paths :func:`bracket_paths` uses: {index: (steps + 1, 4)
     array} for each surface temperature next to a sign change.
     """
-    grid = np.asarray(lnT_top, float)
+    grid = np.asarray(ln_T_top, float)
     every = _keep_every_path(prm, grid.size, n_steps)
     mismatch, kept = _scan_keeping(prm, grid, n_steps, smoothing, every)
     grid, mismatch, kept = _refine_gaps(prm, grid, mismatch, kept, n_steps, smoothing, levels, points, every)
@@ -240,17 +240,17 @@ def _keep_every_path(prm, n_trajectories, n_steps):
     return n_trajectories * scan_heights(prm, n_steps).size * 4 * 8 <= PATHS_BYTES_MAX
 
 
-def _scan_keeping(prm, lnT_top, n_steps, smoothing, every):
-    """(mismatch, kept), kept = every path if ``every``, else the surface states; last axis = lnT_top."""
+def _scan_keeping(prm, ln_T_top, n_steps, smoothing, every):
+    """(mismatch, kept), kept = every path if ``every``, else the surface states; last axis = ln_T_top."""
     if every:
-        return scan(prm, lnT_top, n_steps, smoothing, return_paths=True)
-    y0 = surface_state(lnT_top, prm)
+        return scan(prm, ln_T_top, n_steps, smoothing, return_paths=True)
+    y0 = surface_state(ln_T_top, prm)
     return _compiled_scan_from(y0, prm, n_steps, smoothing, False), y0
 
 
-def _bracket_columns(prm, lnT_top, mismatch, kept, n_steps, smoothing):
+def _bracket_columns(prm, ln_T_top, mismatch, kept, n_steps, smoothing):
     """{i: path (steps + 1, 4)} for each ln T*(1) next to a sign change of the mismatch."""
-    cols = sorted({k for pair in bracket_roots(lnT_top, mismatch) for k in pair})
+    cols = sorted({k for pair in bracket_roots(ln_T_top, mismatch) for k in pair})
     if not cols:
         return {}
     if kept.ndim == 3:  # the paths themselves (copied, so the full array can be freed)
@@ -408,14 +408,14 @@ def _refine_edges(prm, grid, mismatch, kept, n_steps, smoothing, every):
     return grid[order], mismatch[order], kept[..., order]
 
 
-def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoothing=0.0, levels=3, points=9,
+def refined_scan_depths(prm: FlowParameters, depths, ln_T_top, n_steps=400, smoothing=0.0, levels=3, points=9,
                         crowded=True):
     """:func:`refined_scan` at several depths, the main scan done as one batch.
 
-    Returns a list, one (lnT_top, mismatch, paths) per depth.
+    Returns a list, one (ln_T_top, mismatch, paths) per depth.
     """
     depths = np.asarray(depths, float)
-    grid = np.asarray(lnT_top, float)
+    grid = np.asarray(ln_T_top, float)
     k, m = depths.size, grid.size
     batch = prm.at_depth(np.repeat(depths, m))
     every = _keep_every_path(prm, k * m, n_steps)
@@ -433,7 +433,7 @@ def refined_scan_depths(prm: FlowParameters, depths, lnT_top, n_steps=400, smoot
     return out
 
 
-def bracket_roots(lnT_top, mismatch):
+def bracket_roots(ln_T_top, mismatch):
     """Index pairs (i, i+1) between which ``mismatch`` changes sign."""
     m = np.asarray(mismatch)
     s = np.sign(m)
@@ -451,9 +451,9 @@ class ShotProfile:
     same adaptive integrator (an independent check of the grid solver).
     """
 
-    lnT_top: float
+    ln_T_top: float
     mismatch: float
-    u_slip: float
+    slip_velocity: float
     solution: object  # scipy OdeResult with dense output
     holdup: float = float("nan")
     flow_rate: float = float("nan")
@@ -462,21 +462,21 @@ class ShotProfile:
         """(z, ln T*, G, u*) at heights Y, with u* absolute (slip added)."""
         z, lnT, G, u_rel = self.solution.sol(np.asarray(Y, float))[:4]
         u0_rel = self.solution.sol(0.0)[3]
-        return z, lnT, G, u_rel - u0_rel + self.u_slip
+        return z, lnT, G, u_rel - u0_rel + self.slip_velocity
 
 
 class _Abandoned(Exception):
     pass
 
 
-def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=0.0, max_evaluations=20000):
+def shoot(prm: FlowParameters, ln_T_top: float, rtol=1e-9, atol=1e-11, smoothing=0.0, max_evaluations=20000):
     """Integrate accurately from Y = 1 to Y = 0 for one surface temperature.
 
     Returns a :class:`ShotProfile`, or None if the integration failed (the
     trajectory left the physical range, stalled, or needed more than
     ``max_evaluations`` right-hand sides).
     """
-    y1 = np.concatenate([surface_state(np.array([lnT_top]), prm)[:, 0], [0.0, 0.0]])
+    y1 = np.concatenate([surface_state(np.array([ln_T_top]), prm)[:, 0], [0.0, 0.0]])
 
     calls = [0]
     if compiled.enabled():
@@ -513,13 +513,13 @@ def shoot(prm: FlowParameters, lnT_top: float, rtol=1e-9, atol=1e-11, smoothing=
         return None
     if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
         return None
-    mismatch, u_slip = base_mismatch(sol.y[:4, -1], prm, smoothing)
+    mismatch, slip_velocity = base_mismatch(sol.y[:4, -1], prm, smoothing)
     # Integrated from 1 down to 0, so the quadratures come out negated.
     int_nu, int_nu_urel = -sol.y[4, -1], -sol.y[5, -1]
-    u_shift = float(u_slip) - sol.y[3, -1]
+    u_shift = float(slip_velocity) - sol.y[3, -1]
     holdup = prm.A * int_nu
     flow_rate = prm.A**1.5 * np.sqrt(prm.sin_theta) * (int_nu_urel + u_shift * int_nu)
-    return ShotProfile(float(lnT_top), float(mismatch), float(u_slip), sol, float(holdup), float(flow_rate))
+    return ShotProfile(float(ln_T_top), float(mismatch), float(slip_velocity), sol, float(holdup), float(flow_rate))
 
 
 def local_spacing(grid, s) -> float:

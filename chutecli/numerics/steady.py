@@ -10,7 +10,7 @@ from ..model import equations as eq
 from ..model import free_surface
 from ..model.parameters import FlowParameters
 from . import compiled
-from . import discretisation as ds
+from . import discretisation as disc
 from . import shooting
 from .newton import NEWTON_DEFAULTS, NewtonResult, newton
 
@@ -37,19 +37,19 @@ def max_step(n_points: int) -> np.ndarray:
 class DiscreteProblem:
     """The discrete equations at fixed parameters on a fixed grid."""
 
-    def __init__(self, prm: FlowParameters, grid: ds.Grid, options: NewtonOptions = NewtonOptions()):
+    def __init__(self, prm: FlowParameters, grid: disc.Grid, options: NewtonOptions = NewtonOptions()):
         self.prm = prm
         self.grid = grid
         self.options = options
-        self.jacobian = ds.banded_jacobian(grid.n_points)
+        self.jacobian = disc.banded_jacobian(grid.n_points)
         self._max_step = max_step(grid.n_points)
 
     def residual(self, x):
-        return ds.residual(x, self.grid, self.prm, self.options.lock_smoothing)
+        return disc.residual(x, self.grid, self.prm, self.options.lock_smoothing)
 
     def evaluate(self, x):
         """(residual, banded Jacobian) at real x."""
-        F, ab, _ = ds.residual_and_jacobian(x, self.grid, self.prm, self.options.lock_smoothing,
+        F, ab, _ = disc.residual_and_jacobian(x, self.grid, self.prm, self.options.lock_smoothing,
                                           depth_derivative=False)
         return F, ab
 
@@ -73,7 +73,7 @@ class DiscreteProblem:
             x0,
             self.evaluate,
             self.residual,
-            ds.BANDWIDTH,
+            disc.BANDWIDTH,
             tol=self.options.tol,
             maxiter=self.options.maxiter,
             max_step=self._max_step,
@@ -98,18 +98,18 @@ def state_from_profiles(prm: FlowParameters, u, lnT, G, z):
     """Assemble a state vector, with Σ consistent with the equation of state."""
     nu = eq.volume_fraction_from_logit(z, prm.nu0)
     Sigma = eq.normal_stress(nu, np.exp(lnT), prm)
-    return ds.join(u, lnT, G, Sigma, z)
+    return disc.join(u, lnT, G, Sigma, z)
 
 
-def guess_from_shot(shot: shooting.ShotProfile, grid: ds.Grid, prm: FlowParameters):
+def guess_from_shot(shot: shooting.ShotProfile, grid: disc.Grid, prm: FlowParameters):
     """Initial guess on the grid from an accurate surface-down integration."""
     z, lnT, G, u = shot.at(grid.Y)
     return state_from_profiles(prm, u, lnT, G, z)
 
 
-def interpolate_state(x, old: ds.Grid, new: ds.Grid, prm: FlowParameters):
+def interpolate_state(x, old: disc.Grid, new: disc.Grid, prm: FlowParameters):
     """Carry a converged state to another grid (linear in each field)."""
-    u, lnT, G, _, z = ds.split(x)
+    u, lnT, G, _, z = disc.split(x)
     fields = [np.interp(new.Y, old.Y, f) for f in (u, lnT, G, z)]
     return state_from_profiles(prm, *fields)
 

@@ -27,7 +27,7 @@ import chutecli
 from chutecli.analysis.accuracy import QUANTITIES, grid_error
 from chutecli.analysis.accuracy import discretisation_error
 from chutecli.case import apply_overrides
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics import grids
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state
 from chutecli.numerics.family import ChuteFamily
@@ -119,7 +119,7 @@ def test_the_coarse_solve_uses_the_case_smoothing(smooth_case):
     est = discretisation_error(case, sol)
     true = _true_errors(sol, chutecli.solve(case, grid_points=REFERENCE_N))["mdot_star"]
     assert est.errors["mdot_star"] == pytest.approx(true, rel=0.15)
-    exact_kink = grid_error(sol, ds.Grid.uniform(81), 2.0, 161)  # default options: no smoothing
+    exact_kink = grid_error(sol, disc.Grid.uniform(81), 2.0, 161)  # default options: no smoothing
     assert not exact_kink.available or \
         abs(exact_kink.errors["mdot_star"] - true) > 10 * abs(est.errors["mdot_star"] - true)
 
@@ -137,7 +137,7 @@ def test_near_a_fold_the_estimate_says_it_is_unavailable(smooth_case):
 
 def test_no_estimate_without_a_state_or_for_picard(smooth_case):
     sol = chutecli.solve(smooth_case, grid_points=41)
-    assert not grid_error(replace(sol, state=None), ds.Grid.uniform(21), 2.0, 41).available
+    assert not grid_error(replace(sol, state=None), disc.Grid.uniform(21), 2.0, 41).available
     picard = apply_overrides(smooth_case, ["numerics.method=picard", "numerics.grid_points=81"])
     est = discretisation_error(picard, chutecli.solve(picard))
     assert not est.available and "picard" in est.reason
@@ -237,7 +237,7 @@ def test_the_coarse_trace_grid_is_of_the_same_family(smooth_case):
     i, j = np.argmin(abs(np.log(hf / 1e-5))), np.argmin(abs(np.log(hc / 1e-5)))
     assert hf[i - 1] / hf[i] == pytest.approx(TRACE_CLUSTER_RATIO, rel=1e-8)
     assert hc[j - 1] / hc[j] == pytest.approx(TRACE_CLUSTER_RATIO**2, rel=1e-8)
-    assert np.array_equal(trace_grid(smooth_case, 81, 2.0).Y, ds.Grid.uniform(81).Y)
+    assert np.array_equal(trace_grid(smooth_case, 81, 2.0).Y, disc.Grid.uniform(81).Y)
 
 
 # ---------------------------------------------------------------------------
@@ -255,7 +255,7 @@ def _truth(sol):
     """Richardson from 1281 and 2561 points on the family of ``sol``'s grid (clustered on its T*(1)
     under the asymptotic surface), after an order check on 641/1281/2561."""
     prm = sol.parameters
-    x, grid = sol.state, ds.Grid(sol.Y)
+    x, grid = sol.state, disc.Grid(sol.Y)
     values = []
     for n in TRUTH_GRIDS:
         target = grids.solve_grid(prm, n, float(sol.T_star[-1]))

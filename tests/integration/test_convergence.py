@@ -92,9 +92,10 @@ def test_newton_agrees_with_adaptive_shooting(which, theta, hd, start, smooth_ca
     coarse, fine = refinement(case, theta, hd, (641, 1281), start)
     prm = case.flow_parameters()
     shots = shooting.find_roots(prm)
-    shot = min(shots, key=lambda s: abs(s.lnT_top - fine.ln_T_top))
-    for name, shot_value in (("holdup", shot.holdup), ("flow_rate", shot.flow_rate), ("slip_velocity", shot.u_slip)):
+    shot = min(shots, key=lambda s: abs(s.ln_T_top - fine.ln_T_top))
+    for name in ("holdup", "flow_rate", "slip_velocity"):  # the same names on Solution and ShotProfile
+        shot_value = getattr(shot, name)
         extrapolated = richardson(getattr(coarse, name), getattr(fine, name))
         print(f"{which} {name}: Newton (Richardson 641/1281) {extrapolated:.10f}, shooting {shot_value:.10f}")
         assert extrapolated == pytest.approx(shot_value, rel=1e-6)
-    assert fine.ln_T_top == pytest.approx(shot.lnT_top, abs=1e-3)
+    assert fine.ln_T_top == pytest.approx(shot.ln_T_top, abs=1e-3)

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from chutecli.case import apply_overrides, load_case
-from chutecli.numerics import discretisation as ds
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.continuation import Continuation
 from chutecli.numerics.family import ChuteFamily
 from chutecli.numerics.steady import interpolate_state
@@ -130,7 +130,7 @@ def test_traced_points_satisfy_the_equations_and_survive_refinement():
     trace = trace_inclination(case, 16.0, (5.0, 15.0), N, seed_depths=(5.0,))
     curve = trace.curves[0]
     fam = ChuteFamily(trace.prm, trace.grid)
-    fine_grid = ds.Grid.uniform(2 * N - 1)
+    fine_grid = disc.Grid.uniform(2 * N - 1)
     fine = ChuteFamily(trace.prm, fine_grid)
     sample = [pt for pt in curve.points if pt.kind.startswith("event")] + curve.points[:: max(len(curve.points) // 6, 1)]
     for pt in sample:
@@ -161,7 +161,7 @@ def test_a_seed_moved_to_the_trace_grid_solves_the_traced_equations():
     seed = chutecli.solve(case, grid_points=41)
     assert seed.locked_fraction > 0.5  # so smoothing changes the equations
     family = ChuteFamily(case.flow_parameters(), trace_grid(case, 41), case.numerics.lock_smoothing)
-    assert ds.Grid(seed.Y) != family.grid
+    assert disc.Grid(seed.Y) != family.grid
     x = _on_trace_grid(seed, family, case)
     assert x is not None
     p = np.log(seed.H_over_d)
