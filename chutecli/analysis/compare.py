@@ -109,7 +109,13 @@ POINT_NOTES = {
 
 @dataclass
 class BranchCurve:
-    """One branch of a traced curve, interpolated in arclength."""
+    """One branch of a traced curve, interpolated in arclength.
+
+    ``s, m, q, H`` are the continuation's arclength s, the hold-up m_T*, the
+    flow rate ṁ* and the depth H/d at the traced points, sorted by s; their
+    long names are :attr:`arclength`, :attr:`holdup`, :attr:`flow_rate`,
+    :attr:`H_over_d`.
+    """
 
     theta_deg: float
     branch: int
@@ -133,6 +139,26 @@ class BranchCurve:
             self._im = PchipInterpolator(self.s, self._lm)
             self._iq = PchipInterpolator(self.s, self._lq)
             self._iH = PchipInterpolator(self.s, np.log(self.H))
+
+    @property
+    def arclength(self) -> np.ndarray:
+        """s, the continuation's pseudo-arclength at the traced points (the field :attr:`s`)."""
+        return self.s
+
+    @property
+    def holdup(self) -> np.ndarray:
+        """m_T* = A ∫ν dY at the traced points (the field :attr:`m`)."""
+        return self.m
+
+    @property
+    def flow_rate(self) -> np.ndarray:
+        """ṁ* = A^{3/2} (sin θ)^½ ∫ν u* dY at the traced points (the field :attr:`q`)."""
+        return self.q
+
+    @property
+    def H_over_d(self) -> np.ndarray:
+        """A = H/d at the traced points (the field :attr:`H`)."""
+        return self.H
 
     @property
     def usable(self):

@@ -127,7 +127,8 @@ class FluxLaw:
     Attributes
     ----------
     M, Q, D : ndarray
-        Node hold-ups m_T* [-], flow rates ṁ* [-] and slopes dṁ*/dm_T* [-].
+        Node hold-ups m_T* [-], flow rates ṁ* [-] and slopes dṁ*/dm_T* [-]
+        (long names :attr:`holdup`, :attr:`flow_rate`, :attr:`slopes`).
     seg_piece, seg_branch : ndarray of int
         Piece and branch (numbering of :mod:`chutecli.analysis.branches`) of
         each segment.
@@ -157,6 +158,21 @@ class FluxLaw:
     last: np.ndarray
     theta_deg: float = float("nan")
     m_traced_min: float = 0.0
+
+    @property
+    def holdup(self) -> np.ndarray:
+        """m_T* at the nodes (the field :attr:`M`)."""
+        return self.M
+
+    @property
+    def flow_rate(self) -> np.ndarray:
+        """ṁ* at the nodes (the field :attr:`Q`)."""
+        return self.Q
+
+    @property
+    def slopes(self) -> np.ndarray:
+        """dṁ*/dm_T* at the nodes, the kinematic-wave speed [(g d)^½] (the field :attr:`D`)."""
+        return self.D
 
     @property
     def n_pieces(self):
@@ -244,13 +260,23 @@ def _segment_speed(M, Q, D, g):
 
 @dataclass
 class PieceData:
-    """One monotone-in-m_T* piece before assembly (ascending m_T*)."""
+    """One monotone-in-m_T* piece before assembly (ascending m_T*): node hold-ups ``m``, flow rates ``q``."""
 
     m: np.ndarray
     q: np.ndarray
     slopes: np.ndarray | None = None  # dṁ*/dm_T* at the nodes; None: PCHIP
     branch: np.ndarray | None = None  # per segment
     regime: list | None = None  # per segment
+
+    @property
+    def holdup(self) -> np.ndarray:
+        """m_T* at the nodes (the field :attr:`m`)."""
+        return self.m
+
+    @property
+    def flow_rate(self) -> np.ndarray:
+        """ṁ* at the nodes (the field :attr:`q`)."""
+        return self.q
 
 
 def assemble(pieces, theta_deg=float("nan"), m_traced_min=0.0) -> FluxLaw:
@@ -604,11 +630,11 @@ class Result:
     Attributes
     ----------
     x : ndarray
-        Cell centres [d].
+        Cell centres [d] (also :attr:`x_over_d`).
     t : ndarray
-        Snapshot times [√(d/g)].
+        Snapshot times [√(d/g)] (also :attr:`time`).
     m, seg : ndarray (snapshots × cells)
-        Hold-up m_T* and segment of each cell.
+        Hold-up m_T* (also :attr:`holdup`) and segment of each cell.
     outflow : dict of ndarray
         ``t, mdot_in, mdot_out, holdup_total``: fluxes averaged over the
         interval ending at t (instantaneous in the first row), ∫ m_T* dx [d].
@@ -633,6 +659,21 @@ class Result:
     mass_error: float
     seconds: float = 0.0
     notes: list = field(default_factory=list)
+
+    @property
+    def x_over_d(self) -> np.ndarray:
+        """x/d, the cell centres down the chute (the field :attr:`x`)."""
+        return self.x
+
+    @property
+    def time(self) -> np.ndarray:
+        """t/(d/g)^½, the snapshot times (the field :attr:`t`)."""
+        return self.t
+
+    @property
+    def holdup(self) -> np.ndarray:
+        """m_T* of each cell, snapshots × cells (the field :attr:`m`)."""
+        return self.m
 
     @property
     def dx(self):

@@ -44,6 +44,14 @@ class FlowParameters:
     matching_volume_fraction : float
         ν⁰, the volume fraction at the matching height of the asymptotic
         free surface [dimensionless].
+
+    The single-letter fields are the paper's symbols, read as such by the
+    formulas of :mod:`chutecli.model` and by the compiled kernels (whose
+    :class:`~chutecli.numerics.compiled.physics.Params` copies them by name);
+    each has a read-only long name for other readers: :attr:`H_over_d` (A),
+    :attr:`wall_inelasticity` (C), :attr:`specularity` (D),
+    :attr:`friction_exponent_n`, :attr:`friction_exponent_p` (n, p),
+    :attr:`tan_theta` (B).
     """
 
     A: float
@@ -68,6 +76,36 @@ class FlowParameters:
     def B(self) -> float:
         """tan θ [dimensionless]."""
         return math.tan(self.theta)
+
+    @property
+    def H_over_d(self):
+        """A = H/d, the layer depth in particle diameters (3.9) [dimensionless]; the field :attr:`A`."""
+        return self.A
+
+    @property
+    def wall_inelasticity(self) -> float:
+        """C = 1 − e_w², e_w the particle–wall restitution [dimensionless]; the field :attr:`C`."""
+        return self.C
+
+    @property
+    def specularity(self) -> float:
+        """D = φ′, the specularity coefficient of the slip law (3.13) [dimensionless]; the field :attr:`D`."""
+        return self.D
+
+    @property
+    def friction_exponent_n(self) -> float:
+        """n, the exponent of (ν0 − ν) in N_f (2.18) [dimensionless]; the field :attr:`n`."""
+        return self.n
+
+    @property
+    def friction_exponent_p(self) -> float:
+        """p, the exponent of (ν − ν_min) in N_f (2.18) [dimensionless]; the field :attr:`p`."""
+        return self.p
+
+    @property
+    def tan_theta(self) -> float:
+        """B = tan θ [dimensionless]; the property :attr:`B`."""
+        return self.B
 
     @property
     def sin_theta(self) -> float:

@@ -67,6 +67,21 @@ class Point:
     iterations: int = 0
     kind: str = "regular"  # or "start", "event:<name>", "boundary"
 
+    @property
+    def state(self) -> np.ndarray:
+        """x, the discrete state of the family at this point (the field :attr:`x`)."""
+        return self.x
+
+    @property
+    def log_H_over_d(self) -> float:
+        """p = ln A = ln(H/d), the continuation parameter (the field :attr:`p`)."""
+        return self.p
+
+    @property
+    def arclength(self) -> float:
+        """s, the pseudo-arclength from the start of the curve (the field :attr:`s`)."""
+        return self.s
+
 
 @dataclass
 class Event:

@@ -105,7 +105,7 @@ class PicardResult:
     Attributes
     ----------
     u, T : ndarray
-        Last iterate u*(Y_i), T*(Y_i).
+        Last iterate u*(Y_i), T*(Y_i); also :attr:`u_star`, :attr:`T_star` (as on Solution).
     nu, Sigma : ndarray
         ν and Σ from the momentum march (step 1) at the last iterate's T.
     converged : bool
@@ -129,6 +129,16 @@ class PicardResult:
     max_change: float
     history: list = field(default_factory=list)
     message: str = ""
+
+    @property
+    def u_star(self) -> np.ndarray:
+        """u* = u/(g d)^½ at the nodes, (3.9) (the field :attr:`u`)."""
+        return self.u
+
+    @property
+    def T_star(self) -> np.ndarray:
+        """T* = T/(g d) at the nodes, (3.9) (the field :attr:`T`)."""
+        return self.T
 
 
 # ---------------------------------------------------------------------------
