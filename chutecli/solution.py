@@ -81,7 +81,7 @@ class Solution:
     H_over_d : float
         Depth A = H/d [particle diameters].
     Y : ndarray
-        Grid, y/H [dimensionless].
+        Grid, y/H [dimensionless] (also :attr:`y_over_H`).
     nu : ndarray
         Solids volume fraction ν(Y) [dimensionless].
     u_star : ndarray
@@ -252,6 +252,11 @@ class Solution:
         return classify_regime(self.locked_fraction, self.frictional_share)
 
     # --- profiles in the units users plot (docs/model.md §6) ---------------------
+    @property
+    def y_over_H(self) -> np.ndarray:
+        """Y = y/H, the grid (3.9) (the field :attr:`Y`)."""
+        return self.Y
+
     @property
     def y_over_d(self) -> np.ndarray:
         return self.H_over_d * self.Y

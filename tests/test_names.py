@@ -17,7 +17,9 @@ from chutecli.analysis.compare import BranchCurve
 from chutecli.analysis.transient import FluxLaw, PieceData, Result, assemble
 from chutecli.model.parameters import FlowParameters
 from chutecli.numerics.continuation import Point
+from chutecli.numerics import discretisation as disc
 from chutecli.numerics.picard import PicardResult
+from chutecli.solution import Solution, solution_from_state
 
 #: (class, single-letter field, long name) — the whole list of issue 12 item 7.
 ALIASES = [
@@ -44,6 +46,8 @@ ALIASES = [
     (Result, "x", "x_over_d"),
     (Result, "t", "time"),
     (Result, "m", "holdup"),
+    (Solution, "Y", "y_over_H"),
+    (disc.Grid, "Y", "y_over_H"),
 ]
 
 
@@ -63,7 +67,11 @@ def _instances(smooth_case):
     result = Result(law=law, settings=None, x=np.arange(6) + 0.5, t=np.linspace(0.0, 3.0, 4), m=snapshots,
                     seg=np.zeros((4, 6), dtype=np.int64), outflow={}, fronts=[], entries=[], steps=0,
                     mass_error=0.0)
-    return {FlowParameters: prm, Point: point, PicardResult: picard, BranchCurve: curve, FluxLaw: law,
+    grid = disc.Grid.top_clustered(21, 1e-3)
+    n = grid.n_points
+    solution = solution_from_state(disc.join(*(rng.random(n) for _ in range(5))), grid, prm, case_name="x",
+                                   start="test", converged=True, residual_norm=0.0, iterations=0)
+    return {Solution: solution, disc.Grid: grid, FlowParameters: prm, Point: point, PicardResult: picard, BranchCurve: curve, FluxLaw: law,
             PieceData: piece, Result: result}
 
 

@@ -70,6 +70,11 @@ class Grid:
 
     Y: np.ndarray
 
+    @property
+    def y_over_H(self) -> np.ndarray:
+        """Y = y/H at the nodes (the field :attr:`Y`)."""
+        return self.Y
+
     @classmethod
     def uniform(cls, n_points: int) -> "Grid":
         if n_points < 3:
