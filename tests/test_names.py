@@ -71,8 +71,8 @@ def _instances(smooth_case):
     n = grid.n_points
     solution = solution_from_state(disc.join(*(rng.random(n) for _ in range(5))), grid, prm, case_name="x",
                                    start="test", converged=True, residual_norm=0.0, iterations=0)
-    return {Solution: solution, disc.Grid: grid, FlowParameters: prm, Point: point, PicardResult: picard, BranchCurve: curve, FluxLaw: law,
-            PieceData: piece, Result: result}
+    return {Solution: solution, disc.Grid: grid, FlowParameters: prm, Point: point, PicardResult: picard,
+            BranchCurve: curve, FluxLaw: law, PieceData: piece, Result: result}
 
 
 @pytest.mark.parametrize("cls, short, long", ALIASES, ids=[f"{c.__name__}.{s}-{l}" for c, s, l in ALIASES])
