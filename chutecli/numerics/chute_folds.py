@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ..model.parameters import FlowParameters
-from . import discretisation as ds
+from . import discretisation as disc
 from .family import ChuteFamily
 from .folds import BorderedBand
 
@@ -74,9 +74,9 @@ def parameters_at(prm: FlowParameters, name: str, q: float, fr_dyn_cm2: float | 
 class ChuteTwoParameters:
     """F(x, p, q) for the chute on one grid: a :class:`ChuteFamily` per value of q."""
 
-    bandwidth = ds.BANDWIDTH
+    bandwidth = disc.BANDWIDTH
 
-    def __init__(self, prm: FlowParameters, grid: ds.Grid, smoothing: float, name: str,
+    def __init__(self, prm: FlowParameters, grid: disc.Grid, smoothing: float, name: str,
                  fr_dyn_cm2: float | None = None, q_step: float = 1e-5):
         self.prm, self.grid, self.smoothing, self.name = prm, grid, smoothing, name
         self.fr_dyn_cm2 = fr_dyn_cm2
