@@ -881,12 +881,12 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         params = parse_vary(vary if isinstance(vary, str) else ",".join(vary), list(bounds or ()))
     except (ValueError, TypeError) as exc:
         raise ArgumentError(f"fit: vary/bounds: {exc}") from None
-    ds = _data("fit", data, case)
-    if len(ds.frame) <= len(params):
-        raise ArgumentError(f"fit: data: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
-    hd = _data_hd_range("fit", hd_range, case, ds.frame["m_T_star"])
+    measured = _data("fit", data, case)
+    if len(measured.frame) <= len(params):
+        raise ArgumentError(f"fit: data: {len(measured.frame)} point(s) cannot determine {len(params)} parameter(s)")
+    hd = _data_hd_range("fit", hd_range, case, measured.frame["m_T_star"])
     note = _reporter(progress)
-    with Fitter(case, ds.frame, params, hd, grid_points, jobs=jobs, residual=residual, warm=warm,
+    with Fitter(case, measured.frame, params, hd, grid_points, jobs=jobs, residual=residual, warm=warm,
                 progress=lambda msg: note(f"fit: {msg}"), scheduler=_scheduler("fit", scheduler, case)) as fitter:
         estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals, design=design, profile=bool(profile))
         start_values = [p["start"] for p in estimate.parameters]
@@ -895,12 +895,12 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         rows_start, rows_best = fitter.rows(start_values), fitter.rows(best_values)
     if all(r is None for r in after.values()):
         raise SolverError(f"no computed curve could be traced at the fitted values at θ = "
-                          f"{', '.join(f'{t:g}' for t in ds.thetas)}°; nothing written")
+                          f"{', '.join(f'{t:g}' for t in measured.thetas)}°; nothing written")
     fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
     settings = {"vary": [p.name for p in params], "grid": grid, "design": design, "starts": starts,
                 "max_evals": max_evals, "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step,
                 "profile": bool(profile), "warm_starts": fitter.warm}
-    return FitResult(case=case, fitted_case=fitted_case, data=ds, estimate=estimate, points_start=rows_start,
+    return FitResult(case=case, fitted_case=fitted_case, data=measured, estimate=estimate, points_start=rows_start,
                      points_best=rows_best, curves_start=before, curves_best=after, hd_range=hd,
                      grid_points=int(grid_points), settings=settings)
 

@@ -72,30 +72,30 @@ def fit(
         raise typer.BadParameter(str(exc), param_hint="--vary/--bounds")
     _grid_points(grid_points)
     target, where = _target(out_dir, case, "-fit")
-    ds = _read_data(data, case)
-    if len(ds.frame) <= len(params):
-        _fail(f"{ds.path}: {len(ds.frame)} point(s) cannot determine {len(params)} parameter(s)")
-    hd_range = _data_hd_range(hd, case, ds.frame["m_T_star"])
+    measured = _read_data(data, case)
+    if len(measured.frame) <= len(params):
+        _fail(f"{measured.path}: {len(measured.frame)} point(s) cannot determine {len(params)} parameter(s)")
+    hd_range = _data_hd_range(hd, case, measured.frame["m_T_star"])
     with _writing(target, where):
-        _warn_bases(ds, case)
-        err.print(ds.describe(), highlight=False, soft_wrap=True)
-        flagged = _fit_into(case, ds, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
+        _warn_bases(measured, case)
+        err.print(measured.describe(), highlight=False, soft_wrap=True)
+        flagged = _fit_into(case, measured, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
                             starts, max_evals, target, plot, design)
     if strict and flagged:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
-def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
+def _fit_into(case, measured, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
               plot, design=8):
     from ..workflows import fit as fit_to
 
-    with err.status(f"fitting {', '.join(p.name for p in params)} to {len(ds.frame)} points …"
+    with err.status(f"fitting {', '.join(p.name for p in params)} to {len(measured.frame)} points …"
                     f"{_first_run_hint()}") as st:
         def note(msg):
             st.update(str(msg))
             _stage(str(msg))
         try:
-            fitted = fit_to(case, ds, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
+            fitted = fit_to(case, measured, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
                             grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note,
                             design=design)
         except SolverError as exc:
@@ -104,8 +104,8 @@ def _fit_into(case, ds, params, vary_bounds, hd_range, grid_points, jobs, residu
             _fail(str(exc))
     result = fitted.estimate
     written = fitted.to_files(target, plot=plot and case.output.plot)
-    _synthetic_note(ds)
-    table = Table(title=f"{case.name}: fit to {len(ds.frame)} points (N = {grid_points}, H/d "
+    _synthetic_note(measured)
+    table = Table(title=f"{case.name}: fit to {len(measured.frame)} points (N = {grid_points}, H/d "
                         f"{hd_range[0]:.3g}–{hd_range[1]:.3g})", title_justify="left")
     for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "Jacobian 95 %", "bounds"):
         table.add_column(col, justify="left" if col == "parameter" else "right")
