@@ -448,8 +448,8 @@ class ProfilesResult:
         return profiles_figure(list(self.solutions), title=f"{self.case.name}: θ = {self.case.flow.theta_deg:g}°")
 
 
-def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0), start=None,
-             grid_points=None, progress=False) -> ProfilesResult:
+def profiles(case: Case, theta_deg=None, H_over_d: Sequence[float] = (5.0, 12.0, 30.0), start=None,
+             grid_points=None, progress=False, *, hd=None) -> ProfilesResult:
     """Solve at several depths of one inclination (``chute profiles``).
 
     Parameters
@@ -457,11 +457,13 @@ def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0)
     case : Case
     theta_deg : float, optional
         Inclination [degrees]. Default: ``flow.theta_deg``.
-    hd : sequence of float
-        Depths H/d [particle diameters], at most 20.
+    H_over_d : sequence of float
+        Depths A = H/d [particle diameters], at most 20.
     start : {"loose", "dense"}, optional
         Which solution at each depth. Default: ``numerics.start``.
     grid_points : int, optional
+    hd : sequence of float, optional
+        The former name of ``H_over_d`` (deprecated; still accepted).
 
     Raises
     ------
@@ -469,11 +471,17 @@ def profiles(case: Case, theta_deg=None, hd: Sequence[float] = (5.0, 12.0, 30.0)
         At the first depth with no converged solution.
     """
     case = checked_arguments("profiles", case, theta_deg=theta_deg, grid_points=grid_points, start=start)
-    if isinstance(hd, (str, bytes)) or not isinstance(hd, Sequence) and not isinstance(hd, np.ndarray):
-        raise ArgumentTypeError(f"profiles: hd: expected a sequence of depths, got {type(hd).__name__}")
-    depths = [float(a) for a in hd]
+    name = "H_over_d"
+    if hd is not None:
+        import warnings
+
+        warnings.warn("profiles: hd= is now H_over_d=", DeprecationWarning, stacklevel=2)
+        H_over_d, name = hd, "hd"
+    if isinstance(H_over_d, (str, bytes)) or not isinstance(H_over_d, Sequence) and not isinstance(H_over_d, np.ndarray):
+        raise ArgumentTypeError(f"profiles: {name}: expected a sequence of depths, got {type(H_over_d).__name__}")
+    depths = [float(a) for a in H_over_d]
     if not depths or len(depths) > MAX_PROFILE_DEPTHS:
-        raise ArgumentError(f"profiles: hd: expected 1 to {MAX_PROFILE_DEPTHS} depths, got {len(depths)}")
+        raise ArgumentError(f"profiles: {name}: expected 1 to {MAX_PROFILE_DEPTHS} depths, got {len(depths)}")
     for a in depths:
         checked_arguments("profiles", case, H_over_d=a)
     note = _reporter(progress)

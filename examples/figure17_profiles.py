@@ -22,7 +22,7 @@ DEPTHS = (4.0, 10.0, 20.0, 40.0)
 def main(grid_points: int = 161, out: Path | None = None) -> dict:
     """Solve at each depth; returns {H/d: locked fraction of the depth}."""
     case = chutecli.load_case(CASE)
-    result = chutecli.profiles(case, theta_deg=16.0, hd=DEPTHS, start="dense", grid_points=grid_points)
+    result = chutecli.profiles(case, theta_deg=16.0, H_over_d=DEPTHS, start="dense", grid_points=grid_points)
     print(result.table.to_string(index=False))
     if out is not None:
         result.to_files(out)

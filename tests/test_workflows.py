@@ -103,7 +103,7 @@ def test_steady_result_is_the_solve_and_writes_the_files_of_chute_solve(tmp_path
 
 
 def test_profiles_result_writes_the_files_of_chute_profiles(tmp_path):
-    res = chutecli.profiles(chutecli.default_case().replace(**{"output.plot": False}), hd=(5.0, 12.0),
+    res = chutecli.profiles(chutecli.default_case().replace(**{"output.plot": False}), H_over_d=(5.0, 12.0),
                             grid_points=41)
     assert [s.H_over_d for s in res.solutions] == [5.0, 12.0]
     assert list(res.table["H_over_d"]) == [5.0, 12.0]
@@ -143,8 +143,8 @@ def test_compare_and_its_files(tmp_path):
     ("sweep", {"theta_deg": 16, "overshoot": 2}, ArgumentError, "sweep: overshoot"),
     ("sweep", {"theta_deg": 16, "resume": True}, ArgumentError, "sweep: resume"),
     ("sweep", {"theta_deg": 16, "progress": 3}, ArgumentTypeError, "progress"),
-    ("profiles", {"hd": "5,12"}, ArgumentTypeError, "profiles: hd"),
-    ("profiles", {"hd": [5, 1e6]}, CaseError, "profiles: H_over_d"),
+    ("profiles", {"H_over_d": "5,12"}, ArgumentTypeError, "profiles: H_over_d"),
+    ("profiles", {"H_over_d": [5, 1e6]}, CaseError, "profiles: H_over_d"),
     ("profiles", {"start": "middle"}, ArgumentError, "profiles: start"),
     ("states", {"flow_rate": -1}, ArgumentError, "states: flow_rate"),
     ("states", {"flow_rate": "x"}, ArgumentTypeError, "states: flow_rate"),
@@ -204,3 +204,12 @@ def test_transient_result_writes_the_files_of_chute_transient(tmp_path):
     assert list(res.outflow.columns) == ["t", "mdot_in", "mdot_out", "holdup_total"]
     with pytest.raises(ArgumentError, match="transient"):
         chutecli.transient(chutecli.default_case(), feed="5:17")
+
+
+def test_profiles_still_accepts_its_former_argument_name_with_a_deprecation_warning():
+    case = chutecli.default_case()
+    with pytest.warns(DeprecationWarning, match="H_over_d"):
+        res = chutecli.profiles(case, hd=(6.0,), grid_points=41)
+    assert [s.H_over_d for s in res.solutions] == [6.0]
+    with pytest.raises(ArgumentTypeError, match="profiles: hd"), pytest.warns(DeprecationWarning):
+        chutecli.profiles(case, hd="6")

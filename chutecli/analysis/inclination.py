@@ -190,7 +190,7 @@ def states_at_depth(case, theta_deg, H_over_d, hd_range=None, grid_points=None, 
                          (H_over_d,), progress)[0]
 
 
-def states_at_feed(case, theta_deg, mdot, hd_range=None, grid_points=None, progress=None):
-    """Every traced solution carrying the feed ṁ* = mdot, with its H/d, branch and stability."""
+def states_at_feed(case, theta_deg, flow_rate, hd_range=None, grid_points=None, progress=None):
+    """Every traced solution carrying the feed ṁ* = ``flow_rate``, with its H/d, branch and stability."""
     lo, hi = hd_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
-    return _states_where(case, theta_deg, "flow_rate", float(mdot), (lo, hi), grid_points, (), progress)[0]
+    return _states_where(case, theta_deg, "flow_rate", float(flow_rate), (lo, hi), grid_points, (), progress)[0]

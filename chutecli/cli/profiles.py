@@ -62,7 +62,7 @@ def _profiles_into(case, depths, start, grid_points, target):
             st.update(msg)
             _stage(msg)
         try:
-            result = profiles_of(case, hd=depths, start=start, grid_points=grid_points, progress=note)
+            result = profiles_of(case, H_over_d=depths, start=start, grid_points=grid_points, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
     sols, accuracy = result.solutions, result.accuracy
