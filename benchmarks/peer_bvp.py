@@ -15,7 +15,7 @@ Errors are max over m_T*, ṁ*, u*_slip of |q/q_true − 1|.
 
 The peer, written as a user would: ``scipy.integrate.solve_bvp`` on the same
 first-order system the shooting seeds integrate, y = (z, ln T*, G, u*) with the
-right-hand side :func:`chutecli.numerics.shooting._derivatives` (numpy),
+right-hand side :func:`chutecli.model.equations.profile_derivatives` (numpy),
 boundary conditions slip (3.13) and energy (3.5) at the base and the
 force-balance surface (3.6)-(3.8) at the top, default finite-difference
 Jacobians, initial mesh the 81 nodes, ``max_nodes=100000``.  The locking kink
@@ -73,7 +73,7 @@ import chutecli  # noqa: E402
 from chutecli.case import apply_overrides  # noqa: E402
 from chutecli.model import equations as eq  # noqa: E402
 from chutecli.model import free_surface  # noqa: E402
-from chutecli.numerics import compiled, grids, shooting  # noqa: E402
+from chutecli.numerics import compiled, grids  # noqa: E402
 from chutecli.numerics import discretisation as disc  # noqa: E402
 from chutecli.numerics.picard import picard_solve, picard_state  # noqa: E402
 from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state  # noqa: E402
@@ -186,7 +186,7 @@ class Bvp:
         prm = self.prm
 
         def fun(Y, y):
-            return shooting._derivatives(y, prm, smoothing)
+            return np.stack(eq.profile_derivatives(y[0], y[1], y[2], prm, smoothing))
 
         def bc(ya, yb):
             nu0, T0 = eq.volume_fraction_from_logit(ya[0], prm.nu0), np.exp(ya[1])

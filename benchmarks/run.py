@@ -52,7 +52,7 @@ from bench.single_solve import section0
 from bench.sweep_runs import section3, section5
 from bench.where_time import section6
 from chutecli.numerics import compiled
-from chutecli.output.files import _jsonable  # (the JSON conventions of every output)
+from chutecli.output.files import jsonable  # (the JSON conventions of every output)
 
 
 # ---------------------------------------------------------------------------
@@ -124,10 +124,12 @@ def numba_threading_layer():
     """The layer numba's thread pool (the scan's) runs on in this process; None if it never started."""
     try:
         import numba
-        from numba.np.ufunc import parallel as numba_parallel
     except ImportError:
         return None
-    return numba.threading_layer() if numba_parallel._is_initialized else None
+    try:
+        return numba.threading_layer()
+    except ValueError:  # numba's documented answer before any parallel code has run
+        return None
 
 
 def environment():
@@ -167,7 +169,7 @@ DEFINITIONS = {
                   "bracket, choice of the loose one. Default case: smooth, 16°, H/d = 20, N = 161.",
     "Newton from the scan guess": "DiscreteProblem.solve(x0) with x0 the scan bracket profile of the loose solution "
                                   "(what a cold solve costs after the scan), tol 1e-10.",
-    "warm step": f"Continuation._step_from(point, ds = {WARM_DS}) from a converged point with its tangent: predictor, "
+    "warm step": f"Continuation.step_from(point, ds = {WARM_DS}) from a converged point with its tangent: predictor, "
                  "Newton corrector on the bordered system to 1e-10, new tangent; median of repeated identical steps.",
     "same starting guess": "the scan bracket profile of the loose solution (lowest mean ν), as chutecli.solve "
                            "start='loose' uses it: Newton gets state_from_profiles(u, lnT, G, z), Picard (u, exp lnT). "
@@ -258,7 +260,7 @@ def main(argv=None):
               [[v["target"], v["goal"], v["measured"], {True: "met", False: "NOT met", None: "n/a"}[v["met"]]]
                for v in res["verdicts"]]))
     log(f"\nbenchmark wall time {res['benchmark_wall_s']:.0f} s; results in {out_path}")
-    out_path.write_text(json.dumps(_jsonable(res), indent=1, ensure_ascii=False) + "\n")
+    out_path.write_text(json.dumps(jsonable(res), indent=1, ensure_ascii=False) + "\n")
     return 0
 
 

@@ -30,7 +30,7 @@ sys.path.insert(0, str(HERE.parent))
 from chutecli.analysis import transient as tr  # noqa: E402
 from chutecli.analysis.curves import curves_for  # noqa: E402
 from chutecli.case import default_case  # noqa: E402
-from chutecli.output.files import _jsonable  # noqa: E402
+from chutecli.output.files import jsonable  # noqa: E402
 
 
 def main(argv=None):
@@ -93,7 +93,7 @@ def main(argv=None):
     print(f"simulate: median {median:.3f} s over {repeats} (min {times[0]:.3f}, max {times[-1]:.3f}); "
           f"{result.steps} steps, {report['ns_per_cell_step']:.0f} ns per cell and step; target <= 5 s")
     print(f"mass balance {result.mass_error:.1e}; files {files_s:.2f} s, with figures {files_plot_s:.2f} s")
-    args.out.write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+    args.out.write_text(json.dumps(jsonable(report), indent=2) + "\n")
     print(f"wrote {args.out}")
 
 

@@ -201,7 +201,7 @@ def trace_curve(cont: Continuation, family: ChuteFamily, x0, A0, p_bounds, progr
     """Follow the family through one seed, both ways, and join the halves."""
     p0 = float(np.log(A0))
     tx, tp = cont.tangent(x0, p0)
-    start = cont._point(x0, p0, tx, tp, 0.0)
+    start = cont.point(x0, p0, tx, tp, 0.0)
     stop = _stop_tests(family, start, cont)
     up = cont.trace(x0, p0, direction=+1, p_bounds=p_bounds, stop=stop, events=EVENTS, progress=progress)
     if up.stop_reason.startswith("closed"):

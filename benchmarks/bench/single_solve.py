@@ -97,7 +97,7 @@ def section0(opts):
     # warm continuation step
     ws = warm_step(prm, N_PAPER, opts.warm_repeats)
     res["warm_step_N81"] = ws
-    rows.append([f"warm step Continuation._step_from(ds = {WARM_DS}), N = 81", ms(ws["median"]), ws["n"],
+    rows.append([f"warm step Continuation.step_from(ds = {WARM_DS}), N = 81", ms(ws["median"]), ws["n"],
                  f"{ws['corrector_iterations']} corrector iterations"])
     fam = ChuteFamily(prm, grid)
     p = math.log(prm.A)
@@ -122,14 +122,14 @@ def converged_point(prm, n):
 
 
 def warm_step(prm, n, repeats, grid_x=None):
-    """Median time of one Continuation._step_from(point, ds = 0.05) from a converged point at N = n."""
+    """Median time of one Continuation.step_from(point, ds = 0.05) from a converged point at N = n."""
     grid, x = grid_x or converged_point(prm, n)
     fam = ChuteFamily(prm, grid)
     cont = Continuation(fam, **{**TRACE_DEFAULTS, "tol": 1e-10})
     p0 = math.log(prm.A)
     tx, tp = cont.tangent(x, p0)
-    pt = cont._point(x, p0, tx, tp, 0.0)
-    ts, new = time_repeats(lambda: cont._step_from(pt, WARM_DS), repeats)
+    pt = cont.point(x, p0, tx, tp, 0.0)
+    ts, new = time_repeats(lambda: cont.step_from(pt, WARM_DS), repeats)
     if new is None:
         raise RuntimeError(f"the warm step failed at N = {n}")
     return {**stats(ts), "corrector_iterations": new.iterations, "ds": WARM_DS,

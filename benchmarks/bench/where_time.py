@@ -70,8 +70,8 @@ def section6(opts):
     cont = Continuation(fam, **{**TRACE_DEFAULTS, "tol": 1e-10})
     p0 = math.log(prm.A)
     tx, tp = cont.tangent(x, p0)
-    pt = cont._point(x, p0, tx, tp, 0.0)
-    out = {"warm_step_N81": profile(lambda: cont._step_from(pt, WARM_DS), opts.profile_warm_repeats),
+    pt = cont.point(x, p0, tx, tp, 0.0)
+    out = {"warm_step_N81": profile(lambda: cont.step_from(pt, WARM_DS), opts.profile_warm_repeats),
            "cold_solve_default_case": profile(lambda: chutecli.solve(case), 1)}
     for name, prof in out.items():
         u = prof["unprofiled_median_s"]

@@ -279,7 +279,7 @@ def _correct_piece(cont, piece: Piece):
             rhs = np.zeros(x.size + 1)
             rhs[-1] = 1.0
             ntx, ntp = cont._normalise(*lin.solve(rhs), w, (pt.tangent_x, pt.tangent_p))
-        out.append(cont._point(x, p, ntx, ntp, pt.s, 0, pt.kind))
+        out.append(cont.point(x, p, ntx, ntp, pt.s, 0, pt.kind))
     return out
 
 

@@ -304,11 +304,11 @@ class Continuation:
             x, p = x + dx, p + dp
         return None
 
-    def _point(self, x, p, tx, tp, s, iterations=0, kind="regular"):
+    def point(self, x, p, tx, tp, s, iterations=0, kind="regular"):
         return Point(x, float(p), tx, float(tp), float(s), self._values(x, p), self._slopes(x, p, tx, tp),
                      iterations, kind)
 
-    def _step_from(self, pt: Point, ds):
+    def step_from(self, pt: Point, ds):
         w = self._w(pt.x, pt.p)
         res = self.correct(pt.x, pt.p, pt.tangent_x, pt.tangent_p, ds, w)
         if res is None:
@@ -317,7 +317,7 @@ class Continuation:
         rhs = np.zeros(x.size + 1)
         rhs[-1] = 1.0
         tx, tp = self._normalise(*lin.solve(rhs), w, (pt.tangent_x, pt.tangent_p))
-        return self._point(x, p, tx, tp, pt.s + ds, its)
+        return self.point(x, p, tx, tp, pt.s + ds, its)
 
     # --- events -------------------------------------------------------------
     def _locate(self, left: Point, right: Point, name):
@@ -353,10 +353,10 @@ class Continuation:
             c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
             if not (a < c < b):
                 c = 0.5 * (a + b)
-            pt = self._step_from(left, c)
+            pt = self.step_from(left, c)
             if pt is None:
                 c = 0.5 * (a + b)
-                pt = self._step_from(left, c)
+                pt = self.step_from(left, c)
                 if pt is None:
                     break
             fc = fn(pt)
@@ -399,13 +399,13 @@ class Continuation:
                 tx, tp = -tx, -tp
         else:
             tx, tp = tangent
-        pt = self._point(x0, p0, tx, tp, 0.0, 0, "start")
+        pt = self.point(x0, p0, tx, tp, 0.0, 0, "start")
         points, found = [pt], []
         ds = opts["ds"]
         cos_max = np.cos(np.radians(opts["max_turn_deg"]))
         reason = "maximum number of steps"
         for _ in range(opts["max_steps"]):
-            new = self._step_from(pt, ds)
+            new = self.step_from(pt, ds)
             if new is not None and self._dot(new.tangent_x, new.tangent_p, pt.tangent_x, pt.tangent_p,
                                              self._w(pt.x, pt.p)) < cos_max:
                 new = None  # turned too sharply: probably jumped to another branch
@@ -454,7 +454,7 @@ class Continuation:
             c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
             if not (a < c < b):
                 c = 0.5 * (a + b)
-            pt = self._step_from(inside, c)
+            pt = self.step_from(inside, c)
             if pt is None:
                 return best
             best = pt

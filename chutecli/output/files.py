@@ -403,11 +403,11 @@ def write_atomic(path: Path, text: str):
         raise
 
 
-def _jsonable(value):
+def jsonable(value):
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, (np.floating, float)):
         v = float(value)
         return v if np.isfinite(v) else None
@@ -416,9 +416,9 @@ def _jsonable(value):
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     return value
 
 
 def to_json(data) -> str:
-    return json.dumps(_jsonable(data), indent=2, ensure_ascii=False) + "\n"
+    return json.dumps(jsonable(data), indent=2, ensure_ascii=False) + "\n"
