@@ -92,7 +92,7 @@ def _warm_worker():
     """Run on every worker before timing: import chutecli and load the kernels (from the on-disk cache)."""
     import chutecli as c
 
-    c.sweep(c.load_case(str(SMOOTH)), theta_deg=16.0, hd_range=(9.0, 10.0), grid_points=21)
+    c.sweep(c.load_case(str(SMOOTH)), theta_deg=16.0, H_over_d_range=(9.0, 10.0), grid_points=21)
     return os.getpid()
 
 

@@ -56,7 +56,7 @@ class Study:
     source: str
     case: Case
     theta_deg: tuple
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     sets: tuple
 
@@ -65,7 +65,7 @@ class Study:
         d = self.case.to_dict()
         for section in ("output", "sweep", "flow", "name", "description", "parallel"):
             d.pop(section, None)
-        key = json.dumps({"case": d, "hd": list(self.hd_range), "n": self.grid_points}, sort_keys=True, default=str)
+        key = json.dumps({"case": d, "hd": list(self.H_over_d_range), "n": self.grid_points}, sort_keys=True, default=str)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
@@ -137,11 +137,11 @@ def load_study(path) -> Study:
     return Study(source, case, tuple(thetas), (lo, hi), int(n), tuple(sets))
 
 
-def _task(case, set_values, theta_deg, hd_range, grid_points):
+def _task(case, set_values, theta_deg, H_over_d_range, grid_points):
     """One row: trace one inclination of one parameter set (a pure function, for workers)."""
     from .analysis.curves import curve_at
 
-    res = curve_at(case.replace(**set_values), theta_deg, hd_range, grid_points)
+    res = curve_at(case.replace(**set_values), theta_deg, H_over_d_range, grid_points)
     row = {"theta_deg": float(theta_deg), "traced": res is not None}
     if res is None:
         return {**row, "n_curves": 0, "n_branches": 0, "n_stable_branches": 0, "n_jumps": 0, "m_T_star": [],
@@ -195,14 +195,14 @@ def run_study(study: Study, out, jobs: int = 1, scheduler=None, resume: bool = F
     with staged_directory(out) as stage:
         write_atomic(stage / "study.json", to_json({
             "fingerprint": fp, "source": study.source, "theta_deg": list(study.theta_deg),
-            "hd_range": list(study.hd_range), "grid_points": study.grid_points,
+            "hd_range": list(study.H_over_d_range), "grid_points": study.grid_points,
             "sets": [dict(s) for s in study.sets], "case_parameters": study.case.to_dict(),
             "rows": "rows/theta_deg=<θ>/set-<k>.parquet: one row per (parameter set k, inclination); "
                     "pandas.read_parquet(folder / 'rows')"}))
     keys = sorted({key for s in study.sets for key in s})
     done = 0
     with executor(jobs, scheduler_address(scheduler, study.case)) as ex:
-        args = [(study.case, values, th, study.hd_range, study.grid_points) for _, values, th in todo]
+        args = [(study.case, values, th, study.H_over_d_range, study.grid_points) for _, values, th in todo]
         for i, row in ex.map_unordered(_task, args):
             k, values, th = todo[i]
             record = {"set": k, **{key: values.get(key) for key in keys}, **row}

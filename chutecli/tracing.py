@@ -220,7 +220,7 @@ def _reflect(pt: Point) -> Point:
                  pt.values, {k: -v for k, v in pt.slopes.items()}, pt.iterations, pt.kind)
 
 
-def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_depths=SEED_DEPTHS,
+def trace_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, seed_depths=SEED_DEPTHS,
                       progress=None, **trace_options) -> InclinationTrace:
     """Every curve of solutions at one inclination over the H/d range.
 
@@ -229,14 +229,14 @@ def trace_inclination(case, theta_deg, hd_range=None, grid_points=None, seed_dep
     case : chutecli.case.Case
     theta_deg : float
         Inclination [degrees].
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
         H/d range; default the case's [sweep] range.
     grid_points : int, optional
         Grid; default ``case.numerics.grid_points``.
     progress : callable(str), optional
         Called with a short message as the work proceeds.
     """
-    lo, hi = hd_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
+    lo, hi = H_over_d_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
     n = int(grid_points or case.numerics.grid_points)
     case = case.with_flow(theta_deg=theta_deg, H_over_d=lo)
     family = ChuteFamily(case.flow_parameters(), trace_grid(case, n), case.numerics.lock_smoothing)

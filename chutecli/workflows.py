@@ -2,7 +2,7 @@
 
 >>> import chutecli
 >>> case = chutecli.load_case("cases/jnj1990-smooth.toml")
->>> sw = chutecli.sweep(case, theta_deg=[15, 16], hd_range=(1, 30), grid_points=41)
+>>> sw = chutecli.sweep(case, theta_deg=[15, 16], H_over_d_range=(1, 30), grid_points=41)
 >>> sw.curves.head()                      # curves.csv as a DataFrame
 >>> sw.jumps, sw.folds, sw.branches, sw.hysteresis
 >>> fig = sw.plot()
@@ -97,16 +97,40 @@ def _thetas(function: str, theta_deg, case: Case) -> list[float]:
     return list(dict.fromkeys(out))
 
 
-def _hd_range(function: str, hd_range, case: Case) -> tuple[float, float]:
-    if hd_range is None:
+
+
+class _FormerNames:
+    """Result attributes under their former names (deprecated; still readable)."""
+
+    @property
+    def hd_range(self):
+        """Former name of ``H_over_d_range``."""
+        import warnings
+
+        warnings.warn("hd_range is now H_over_d_range", DeprecationWarning, stacklevel=2)
+        return self.H_over_d_range
+
+def _renamed(function: str, name: str, value, old: str, old_value):
+    """The value of an argument that was renamed: the old keyword still works, with a DeprecationWarning."""
+    if old_value is None:
+        return value
+    import warnings
+
+    warnings.warn(f"{function}: {old}= is now {name}=", DeprecationWarning, stacklevel=3)
+    if value is not None:
+        raise ArgumentError(f"{function}: give {name} (or its former name {old}), not both")
+    return old_value
+
+def _hd_range(function: str, H_over_d_range, case: Case) -> tuple[float, float]:
+    if H_over_d_range is None:
         return case.sweep.H_over_d_min, case.sweep.H_over_d_max
     try:
-        lo, hi = (float(v) for v in hd_range)
+        lo, hi = (float(v) for v in H_over_d_range)
     except (TypeError, ValueError):
-        raise ArgumentTypeError(f"{function}: hd_range: expected (min, max) in particle diameters, "
-                                f"got {hd_range!r}") from None
+        raise ArgumentTypeError(f"{function}: H_over_d_range: expected (min, max) in particle diameters, "
+                                f"got {H_over_d_range!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi <= H_OVER_D_RANGE[1]):
-        raise ArgumentError(f"{function}: hd_range: need 0 < min < max <= {H_OVER_D_RANGE[1]:g}; got {hd_range!r}")
+        raise ArgumentError(f"{function}: H_over_d_range: need 0 < min < max <= {H_OVER_D_RANGE[1]:g}; got {H_over_d_range!r}")
     return lo, hi
 
 
@@ -148,7 +172,7 @@ def _data(function: str, data, case: Case, profiles=False):
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(_FormerNames):
     """Every traced curve of each inclination, and its branches, folds and jumps (``chute sweep``).
 
     Attributes
@@ -156,7 +180,7 @@ class SweepResult:
     case : Case
     inclinations : tuple of chutecli.analysis.inclination.InclinationResult
         One per inclination, in increasing θ.
-    hd_range : (float, float)
+    H_over_d_range : (float, float)
         H/d range traced [particle diameters].
     grid_points : int
     overshoot : float
@@ -165,7 +189,7 @@ class SweepResult:
 
     case: Case
     inclinations: tuple
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     overshoot: float = 0.01
 
@@ -213,9 +237,9 @@ class SweepResult:
 
         folder = Path(folder)
         for r in self.inclinations if inclinations else ():
-            write_inclination(r, folder, fingerprint(self.case, r.theta_deg, self.hd_range, self.grid_points,
+            write_inclination(r, folder, fingerprint(self.case, r.theta_deg, self.H_over_d_range, self.grid_points,
                                                      self.overshoot))
-        write_combined(self.case, list(self.inclinations), folder, self.hd_range, self.grid_points, plot=plot)
+        write_combined(self.case, list(self.inclinations), folder, self.H_over_d_range, self.grid_points, plot=plot)
         return folder
 
     def plot(self, ax=None):
@@ -268,8 +292,8 @@ def _frame(rows, columns=None):
     return frame
 
 
-def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int = 1, overshoot: float = 0.01,
-          progress=False, checkpoint=None, resume: bool = False, scheduler=None) -> SweepResult:
+def sweep(case: Case, theta_deg=None, H_over_d_range=None, grid_points=None, jobs: int = 1, overshoot: float = 0.01,
+          progress=False, checkpoint=None, resume: bool = False, scheduler=None, *, hd_range=None) -> SweepResult:
     """Trace the ṁ*–m_T* curves of each inclination through their folds (``chute sweep``).
 
     Parameters
@@ -278,7 +302,7 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
     theta_deg : float, sequence of float or str, optional
         Inclinations [degrees]: one, a list, or a range ``"15:18:0.5"``.
         Default: ``[sweep] theta_deg`` of the case.
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
         H/d range to trace [particle diameters]. Default: the case's ``[sweep]`` range.
     grid_points : int, optional
         Grid points across the layer. Default: ``numerics.grid_points``.
@@ -310,11 +334,12 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
         When no curve is found at any inclination (the message says why, e.g.
         θ at or below the wall friction angle).
     """
+    H_over_d_range = _renamed("sweep", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
     from .output.sweep_files import fingerprint, load_inclination, write_inclination
 
     case = checked_arguments("sweep", case)
     thetas = _thetas("sweep", theta_deg, case)
-    hd = _hd_range("sweep", hd_range, case)
+    hd = _hd_range("sweep", H_over_d_range, case)
     n = _grid("sweep", case, grid_points)
     jobs = _positive_int("sweep", "jobs", jobs)
     if isinstance(overshoot, bool) or not isinstance(overshoot, numbers.Real):
@@ -345,19 +370,19 @@ def sweep(case: Case, theta_deg=None, hd_range=None, grid_points=None, jobs: int
     _trace_inclinations(case, todo, hd, n, overshoot, jobs, note, finished, _scheduler("sweep", scheduler, case))
     if not any(r.curves for r in done.values()):
         raise SolverError(_no_curve_message(case, [done[th] for th in sorted(done)], hd, n))
-    return SweepResult(case=case, inclinations=tuple(done[th] for th in sorted(done)), hd_range=hd,
+    return SweepResult(case=case, inclinations=tuple(done[th] for th in sorted(done)), H_over_d_range=hd,
                        grid_points=n, overshoot=float(overshoot))
 
 
-def _no_curve_message(case, results, hd_range, n) -> str:
+def _no_curve_message(case, results, H_over_d_range, n) -> str:
     """Why a sweep found nothing at any inclination, in one line."""
     from .api import no_steady_state_hint
 
     thetas = sorted(r.theta_deg for r in results)
     text = (f"no steady solution found at θ = {', '.join(f'{t:g}' for t in thetas)}° for H/d "
-            f"{hd_range[0]:g}–{hd_range[1]:g} (N = {n}): the surface-temperature scan bracketed no root at any "
+            f"{H_over_d_range[0]:g}–{H_over_d_range[1]:g} (N = {n}): the surface-temperature scan bracketed no root at any "
             f"seed depth")
-    hints = {no_steady_state_hint(case.flow_parameters(theta_deg=t, H_over_d=hd_range[0])) for t in thetas} - {""}
+    hints = {no_steady_state_hint(case.flow_parameters(theta_deg=t, H_over_d=H_over_d_range[0])) for t in thetas} - {""}
     if hints:
         text += "; " + "; ".join(sorted(hints))
     if case.numerics.max_iterations < 20:
@@ -365,7 +390,7 @@ def _no_curve_message(case, results, hd_range, n) -> str:
     return text + "; nothing written"
 
 
-def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished, scheduler=None):
+def _trace_inclinations(case, todo, H_over_d_range, n, overshoot, jobs, note, finished, scheduler=None):
     """Trace each (θ, fingerprint) of ``todo``, calling ``finished(result, fingerprint)`` as each ends."""
     from .analysis.inclination import sweep_inclination
 
@@ -374,7 +399,7 @@ def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished
     if scheduler is None and (jobs == 1 or len(todo) == 1):
         for k, (th, fp) in enumerate(todo, start=1):
             note(Step(f"sweep {case.name}: tracing θ = {th:g}° ({k} of {len(todo)})", k - 1, len(todo)))
-            finished(sweep_inclination(case, th, hd_range, n, overshoot, progress=note), fp)
+            finished(sweep_inclination(case, th, H_over_d_range, n, overshoot, progress=note), fp)
             note(Step(f"sweep {case.name}: θ = {th:g}° done ({k} of {len(todo)})", k, len(todo)))
         return
     from .parallel import executor
@@ -383,7 +408,7 @@ def _trace_inclinations(case, todo, hd_range, n, overshoot, jobs, note, finished
     where = f"on the cluster at {scheduler}" if scheduler else f"in {k} processes"
     with executor(k, scheduler) as ex:
         note(Step(f"sweep {case.name}: tracing {len(todo)} inclinations {where}", 0, len(todo)))
-        args = [(case, th, hd_range, n, overshoot) for th, _ in todo]
+        args = [(case, th, H_over_d_range, n, overshoot) for th, _ in todo]
         for count, (i, res) in enumerate(ex.map_unordered(sweep_inclination, args), start=1):
             th, fp = todo[i]
             finished(res, fp)
@@ -623,7 +648,7 @@ def states(case: Case, *, theta_deg=None, H_over_d=None, flow_rate=None, grid_po
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class CompareResult:
+class CompareResult(_FormerNames):
     """Measured points (and profiles) against the computed curves (``chute compare``).
 
     Attributes
@@ -635,7 +660,7 @@ class CompareResult:
     metrics : dict
         metrics.json's errors: overall, per θ, per base, per entry.
     curves : dict θ → InclinationResult or None
-    hd_range : (float, float)
+    H_over_d_range : (float, float)
     grid_points : int
     profile_data : DataSet or None
     profile_results : tuple of dict
@@ -647,7 +672,7 @@ class CompareResult:
     points: Any
     metrics: dict
     curves: dict
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     profile_data: Any = None
     profile_results: tuple = ()
@@ -662,7 +687,7 @@ class CompareResult:
         from .output.compare_files import write_compare
 
         return write_compare(Path(folder), self.case, self.data, self.points, self.metrics, self.curves,
-                             self.hd_range, self.grid_points, plot=plot,
+                             self.H_over_d_range, self.grid_points, plot=plot,
                              profile_results=list(self.profile_results) if self.profile_data is not None else None,
                              profile_data=self.profile_data)
 
@@ -674,14 +699,14 @@ class CompareResult:
                                        _title("compare", self.case, data_label(self.data.frame)))
 
 
-def _data_hd_range(function, hd_range, case, holdups):
+def _data_hd_range(function, H_over_d_range, case, holdups):
     from .analysis.curves import hd_range_for
 
-    return _hd_range(function, hd_range, case) if hd_range is not None else hd_range_for(holdups, case)
+    return _hd_range(function, H_over_d_range, case) if H_over_d_range is not None else hd_range_for(holdups, case)
 
 
-def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jobs: int = 1,
-            progress=False, scheduler=None) -> CompareResult:
+def compare(case: Case, data, profiles=None, H_over_d_range=None, grid_points=None, jobs: int = 1,
+            progress=False, scheduler=None, *, hd_range=None) -> CompareResult:
     """Compare measured (m_T*, ṁ*) points, and optionally velocity profiles, with the computed curves.
 
     Parameters
@@ -691,7 +716,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
         Measured points (see :mod:`chutecli.data` for the columns).
     profiles : path or DataSet, optional
         Measured velocity profiles.
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
         H/d range to trace. Default: from the data's hold-ups.
     grid_points : int, optional
     jobs : int
@@ -706,6 +731,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
     SolverError
         No curve could be traced at any inclination of the data.
     """
+    H_over_d_range = _renamed("compare", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
     from .analysis.compare import compare_points, compare_profile, metrics
     from .analysis.curves import curves_for, states_at_levels
 
@@ -717,7 +743,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
     holdups = list(measured.frame["m_T_star"])
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
-    hd = _data_hd_range("compare", hd_range, case, holdups)
+    hd = _data_hd_range("compare", H_over_d_range, case, holdups)
     note = _reporter(progress)
     thetas = measured.thetas
     note(f"tracing {case.name} at {len(thetas)} inclination(s)")
@@ -748,7 +774,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
             st = located[(th, key, value)]
             profile_results.append({"theta_deg": th, "key": key, "key_value": value, "measured": g,
                                     "states": st, "summary": compare_profile(g, st)})
-    return CompareResult(case=case, data=measured, points=rows, metrics=metric, curves=results, hd_range=hd,
+    return CompareResult(case=case, data=measured, points=rows, metrics=metric, curves=results, H_over_d_range=hd,
                          grid_points=n, profile_data=prof, profile_results=tuple(profile_results))
 
 
@@ -757,7 +783,7 @@ def compare(case: Case, data, profiles=None, hd_range=None, grid_points=None, jo
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class FitResult:
+class FitResult(_FormerNames):
     """A weighted least-squares fit of uncertain parameters to measured points (``chute fit``).
 
     Attributes
@@ -772,7 +798,7 @@ class FitResult:
     points_start, points_best : pandas.DataFrame
         Per-point comparison at the start and at the fitted values.
     curves_start, curves_best : dict θ → InclinationResult or None
-    hd_range : (float, float)
+    H_over_d_range : (float, float)
     grid_points : int
     settings : dict
         The options of the fit (recorded in fit.json).
@@ -786,7 +812,7 @@ class FitResult:
     points_best: Any
     curves_start: dict
     curves_best: dict
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     settings: dict
 
@@ -820,7 +846,7 @@ class FitResult:
         from .output.compare_files import write_fit
 
         return write_fit(Path(folder), self.case, self.fitted_case, self.data, self.estimate, self.points_start,
-                         self.points_best, self.curves_start, self.curves_best, self.hd_range, self.grid_points,
+                         self.points_best, self.curves_start, self.curves_best, self.H_over_d_range, self.grid_points,
                          self.settings, plot=plot)
 
     def plot(self):
@@ -832,9 +858,9 @@ class FitResult:
 
 
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
-        starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, hd_range=None,
+        starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, H_over_d_range=None,
         jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
-        warm: bool = False) -> FitResult:
+        warm: bool = False, *, hd_range=None) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -862,7 +888,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     residual : {"distance", "mdot"}
     grid_points : int
         Grid points for every traced curve.
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
     jobs : int
         Parallel processes.
     scheduler : str, optional
@@ -872,6 +898,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     ------
     DataError, SolverError
     """
+    H_over_d_range = _renamed("fit", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
     from .analysis.fit import RESIDUALS, Fitter, overrides_for, parse_vary
     from .case import apply_overrides
 
@@ -892,7 +919,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     measured = _data("fit", data, case)
     if len(measured.frame) <= len(params):
         raise ArgumentError(f"fit: data: {len(measured.frame)} point(s) cannot determine {len(params)} parameter(s)")
-    hd = _data_hd_range("fit", hd_range, case, measured.frame["m_T_star"])
+    hd = _data_hd_range("fit", H_over_d_range, case, measured.frame["m_T_star"])
     note = _reporter(progress)
     with Fitter(case, measured.frame, params, hd, grid_points, jobs=jobs, residual=residual, warm=warm,
                 progress=lambda msg: note(f"fit: {msg}"), scheduler=_scheduler("fit", scheduler, case)) as fitter:
@@ -909,7 +936,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
                 "max_evals": max_evals, "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step,
                 "profile": bool(profile), "warm_starts": fitter.warm}
     return FitResult(case=case, fitted_case=fitted_case, data=measured, estimate=estimate, points_start=rows_start,
-                     points_best=rows_best, curves_start=before, curves_best=after, hd_range=hd,
+                     points_best=rows_best, curves_start=before, curves_best=after, H_over_d_range=hd,
                      grid_points=int(grid_points), settings=settings)
 
 
@@ -973,7 +1000,7 @@ TRANSIENT_LIMITS = {"length": (1.0, 1e7), "duration": (1e-6, 1e7), "cells": (3, 
 
 
 def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, initial=None, duration=None,
-              cells=None, every=None, hd_range=None, grid_points=None, progress=False) -> TransientResult:
+              cells=None, every=None, H_over_d_range=None, grid_points=None, progress=False, *, hd_range=None) -> TransientResult:
     """Simulate a chute of finite length in time (``chute transient``): feed steps, entry, moving fronts.
 
     Mass balance ∂m_T*/∂t* + ∂ṁ*/∂x* = 0 with the flux ṁ*(m_T*) of the steady curves traced at θ
@@ -995,7 +1022,7 @@ def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, in
     cells : int, optional
     every : float, optional
         Time between snapshots [(d/g)^½].
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
         H/d range of the traced curves. Default: the case's ``[sweep]`` range.
     grid_points : int, optional
 
@@ -1004,13 +1031,14 @@ def transient(case: Case, theta_deg=None, length=None, feed=None, entry=None, in
     SolverError
         No curve could be traced, or the run left the traced range.
     """
+    H_over_d_range = _renamed("transient", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
     from .analysis.curves import curves_for
     from .analysis.transient import TransientError, law_from_curves, settings_from_case, simulate
 
     from .analysis.transient import ENTRY_CONDITIONS, INITIAL_CONDITIONS
 
     case = checked_arguments("transient", case, theta_deg=theta_deg, grid_points=grid_points)
-    hd = _hd_range("transient", hd_range, case)
+    hd = _hd_range("transient", H_over_d_range, case)
     n = _grid("transient", case, grid_points)
     for name, value, (lo, hi) in (("length", length, TRANSIENT_LIMITS["length"]),
                                   ("duration", duration, TRANSIENT_LIMITS["duration"]),
@@ -1132,7 +1160,7 @@ _solution.PRESENTERS.update(frame=_solution_frame, figure=_solution_figure)
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class MapResult:
+class MapResult(_FormerNames):
     """Fold loci continued in a second parameter, their cusps, and the stable-state regions (``chute map``).
 
     Attributes
@@ -1144,7 +1172,7 @@ class MapResult:
         Its range (degrees for θ).
     theta_deg_fixed : float or None
         The inclination when the second parameter is not θ.
-    hd_range, grid_points
+    H_over_d_range, grid_points
         As for :func:`sweep`.
     map, cusps, regions, check : DataFrame
         map.csv, cusps.csv, regions.csv and (with ``check``) check.csv.
@@ -1163,7 +1191,7 @@ class MapResult:
     parameter: str
     q_range: tuple
     theta_deg_fixed: Any
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     map: Any
     cusps: Any
@@ -1204,8 +1232,8 @@ def _map_range(function, name, value, lo_limit, hi_limit):
     return lo, hi
 
 
-def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary_range=None, starts: int = 3,
-        check: int = 0, grid_points=None, jobs: int = 1, progress=False, scheduler=None) -> MapResult:
+def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None, vary_range=None, starts: int = 3,
+        check: int = 0, grid_points=None, jobs: int = 1, progress=False, scheduler=None, *, hd_range=None) -> MapResult:
     """Continue the folds of the ṁ*–m_T* curves in θ (or in a base/material parameter) (``chute map``).
 
     Parameters
@@ -1214,7 +1242,7 @@ def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary
     theta_deg : (float, float), str "14:18", or float
         With ``vary`` None: the θ range of the map [degrees].  With ``vary``:
         the fixed inclination (default ``flow.theta_deg``).
-    hd_range : (float, float), optional
+    H_over_d_range : (float, float), optional
         H/d range; default the case's [sweep] range.
     vary : str, optional
         One of specularity, e_w, Fr [dyn/cm²], alpha: continue in it at fixed θ.
@@ -1228,6 +1256,7 @@ def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary
     grid_points, jobs, progress, scheduler
         As for :func:`sweep`.
     """
+    H_over_d_range = _renamed("map", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
     import time
 
     from .analysis import regime_map as rm
@@ -1235,7 +1264,7 @@ def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary
 
     t0 = time.perf_counter()
     case = checked_arguments("map", case)
-    hd = _hd_range("map", hd_range, case)
+    hd = _hd_range("map", H_over_d_range, case)
     n = _grid("map", case, grid_points)
     jobs = _positive_int("map", "jobs", jobs)
     starts = _positive_int("map", "starts", starts, 1, 50)
@@ -1325,7 +1354,7 @@ def map(case: Case, theta_deg=None, hd_range=None, vary: str | None = None, vary
                 "start_H_over_d": float(np.exp(L.start.p)), "points": len(L.points), "cusps": len(L.cusps),
                 "end_low": L.ends[0], "end_high": L.ends[1], "seconds": L.seconds} for L in loci]
 
-    return MapResult(case=case, parameter=parameter, q_range=q_range, theta_deg_fixed=fixed, hd_range=hd,
+    return MapResult(case=case, parameter=parameter, q_range=q_range, theta_deg_fixed=fixed, H_over_d_range=hd,
                      grid_points=n, map=_frame(rows, mf.MAP_COLUMNS), cusps=_frame(cusp_rows, mf.CUSP_COLUMNS),
                      regions=regions_frame, check=_frame(check_rows, mf.CHECK_COLUMNS), loci_summary=summary,
                      skipped=skipped, start_values=tuple(qs), sweeps=tuple(sweeps[q][0] for q in sorted(sweeps)),

@@ -25,7 +25,7 @@ def main(grid_points: int = 41, jobs: int = 1, out: Path | None = None, grid: in
     """Returns the FitResult; prints the fitted values beside the truth."""
     case = chutecli.load_case(CASE)
     result = chutecli.fit(case, DATA, vary=("specularity", "e_w"), grid=grid, starts=starts, max_evals=max_evals,
-                          grid_points=grid_points, hd_range=(1.0, 30.0), jobs=jobs, progress=True)
+                          grid_points=grid_points, H_over_d_range=(1.0, 30.0), jobs=jobs, progress=True)
     table = result.parameters
     table["truth"] = [TRUTH[name] for name in table["name"]]
     print(table[["name", "start", "best", "ci95_profile_lo", "ci95_profile_hi", "ci95_jacobian_lo", "ci95_jacobian_hi",

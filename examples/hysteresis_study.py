@@ -19,10 +19,10 @@ import chutecli
 CASE = Path(__file__).resolve().parents[1] / "cases" / "jnj1990-smooth.toml"
 
 
-def main(grid_points: int = 161, jobs: int = 1, out: Path | None = None, hd_range=(1.0, 60.0)):
+def main(grid_points: int = 161, jobs: int = 1, out: Path | None = None, H_over_d_range=(1.0, 60.0)):
     """Returns the SweepResult; prints its hysteresis intervals and jumps."""
     case = chutecli.load_case(CASE)
-    result = chutecli.sweep(case, theta_deg=[15.0, 16.0, 17.0], hd_range=hd_range, grid_points=grid_points,
+    result = chutecli.sweep(case, theta_deg=[15.0, 16.0, 17.0], H_over_d_range=H_over_d_range, grid_points=grid_points,
                             jobs=jobs, progress=True)
     print("feed intervals with several stable states:")
     print(result.hysteresis.to_string(index=False))

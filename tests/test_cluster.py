@@ -21,7 +21,7 @@ from cli_support import SMOOTH, invoke
 
 distributed = pytest.importorskip("distributed")
 
-ARGS = dict(theta_deg=[15.5, 16.0], hd_range=(8.0, 12.0), grid_points=41)
+ARGS = dict(theta_deg=[15.5, 16.0], H_over_d_range=(8.0, 12.0), grid_points=41)
 
 
 @pytest.fixture(scope="module")
@@ -63,11 +63,11 @@ def test_chute_sweep_with_scheduler_writes_the_same_files(cluster, local_sweep, 
 def test_the_case_or_the_environment_can_name_the_scheduler(cluster, monkeypatch, tmp_path):
     case = chutecli.load_case(SMOOTH).replace(**{"parallel.scheduler": cluster.scheduler_address})
     steps = []
-    chutecli.sweep(case, theta_deg=16.0, hd_range=(9.0, 10.0), grid_points=21, progress=steps.append)
+    chutecli.sweep(case, theta_deg=16.0, H_over_d_range=(9.0, 10.0), grid_points=21, progress=steps.append)
     assert any("on the cluster" in s for s in steps)
     monkeypatch.setenv("CHUTECLI_SCHEDULER", cluster.scheduler_address)
     steps.clear()
-    chutecli.sweep(chutecli.load_case(SMOOTH), theta_deg=16.0, hd_range=(9.0, 10.0), grid_points=21,
+    chutecli.sweep(chutecli.load_case(SMOOTH), theta_deg=16.0, H_over_d_range=(9.0, 10.0), grid_points=21,
                    progress=steps.append)
     assert any("on the cluster" in s for s in steps)
 

@@ -45,8 +45,8 @@ def curves16(smooth_case):
 @pytest.fixture(scope="module")
 def exact16(smooth_case):
     """Noise-free synthetic points at 16°: at fixed hold-ups, and at fixed feeds in and out of the hysteresis."""
-    hold = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, hd_range=HD, targets={THETA: HOLDUPS})
-    feed = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, hd_range=HD, by="flow_rate",
+    hold = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, H_over_d_range=HD, targets={THETA: HOLDUPS})
+    feed = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, H_over_d_range=HD, by="flow_rate",
                           targets={THETA: IN_HYSTERESIS + OUTSIDE})
     return _with_lines(hold), _with_lines(feed)
 
@@ -204,7 +204,7 @@ def test_noisy_synthetic_data_give_plausible_metrics(smooth_case, curves16):
     raise that.  ṁ* at the *measured* hold-up is off by the ṁ* noise plus the slope times the
     hold-up noise: a relative rms of about 0.05·√(1 + k²) ≈ 0.07–0.09 for d ln ṁ/d ln m = k ≈ 1–1.5."""
     targets = list(np.geomspace(0.35, 15.0, 40))
-    exact = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, hd_range=HD, targets={THETA: targets})
+    exact = make_synthetic(smooth_case, [THETA], noise=0.0, grid_points=N, H_over_d_range=HD, targets={THETA: targets})
     noisy = _with_lines(add_noise(exact, 0.05, 7, smooth_case.base.name))
     assert (noisy["source"] == "synthetic").all()
     rows = compare_points(noisy, curves16, smooth_case.base.wall_friction_angle_deg)

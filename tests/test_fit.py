@@ -113,7 +113,7 @@ def test_cli_fit_recovers_the_specularity(tmp_path, smooth_case):
     """φ′ = 0.35 (e_w at its table-2 value 0.91), 16°, 12 synthetic points with 5 % noise;
     the fit starts from table 2 (φ′ = 0.25).  Found: φ′ = 0.343, 95 % interval [0.335, 0.352]."""
     truth = apply_overrides(smooth_case, ["base.specularity=0.35"])
-    frame = make_synthetic(truth, [16.0], noise=0.05, seed=11, grid_points=N, hd_range=HD,
+    frame = make_synthetic(truth, [16.0], noise=0.05, seed=11, grid_points=N, H_over_d_range=HD,
                            targets={16.0: list(np.geomspace(0.5, 12.0, 10))})
     data = tmp_path / "synthetic.csv"
     write_synthetic(frame, data, "test data: specularity 0.35")
@@ -384,7 +384,7 @@ def synthetic_like_bundled(case, seed):
     """A data set made exactly like tests/data/synthetic_smooth.csv (tests/data/README.md), another seed."""
     truth = apply_overrides(case, [f"base.specularity={TRUE['specularity']}",
                                    f"base.wall_restitution={TRUE['e_w']}"])
-    return make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, hd_range=HD)
+    return make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, H_over_d_range=HD)
 
 
 @pytest.mark.slow

@@ -39,7 +39,7 @@ def one_fit(case, seed, jobs=2):
     from chutecli.case import apply_overrides
 
     truth = apply_overrides(case, [f"base.specularity={TRUE['specularity']}", f"base.wall_restitution={TRUE['e_w']}"])
-    frame = make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, hd_range=HD)
+    frame = make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, H_over_d_range=HD)
     hd = hd_range_for(frame["m_T_star"], case)
     t0 = time.perf_counter()
     with Fitter(case, frame, parse_vary("specularity,e_w"), hd, N, jobs=jobs, warm=True) as f:

@@ -30,7 +30,7 @@ def test_second_parameter_changes_the_groups_as_the_case_file_would(name, value)
 @pytest.fixture(scope="module")
 def smooth_map():
     # One start at 15.55°, six ordinary sweeps at 15.16 … 15.94° (none at the start)
-    return regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), hd_range=(2.5, 20.0), starts=1, check=6,
+    return regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), H_over_d_range=(2.5, 20.0), starts=1, check=6,
                       grid_points=41)
 
 
@@ -114,7 +114,7 @@ def test_h_over_d_turning_cusp_is_where_the_fold_pair_is_born():
     from chutecli.analysis import regime_map as rm
 
     case = load_case(SMOOTH)
-    res = regime_map(case, theta_deg=(16.3, 16.6), hd_range=(2.0, 30.0), starts=2, grid_points=41)
+    res = regime_map(case, theta_deg=(16.3, 16.6), H_over_d_range=(2.0, 30.0), starts=2, grid_points=41)
     cusps = res.cusps[res.cusps["kind_before"] == "H_over_d_turn"]
     assert len(cusps) >= 1
     c = cusps.iloc[0]

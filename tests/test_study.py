@@ -32,7 +32,7 @@ def test_each_row_holds_the_curves_a_sweep_traces(study_file, tmp_path):
     assert list(rows["base.specularity"]) == [0.25, 0.3]
     for _, row in rows.iterrows():
         case = chutecli.load_case(SMOOTH).replace(**{"base.specularity": row["base.specularity"]})
-        sweep = chutecli.sweep(case, theta_deg=16.0, hd_range=(9.0, 11.0), grid_points=21)
+        sweep = chutecli.sweep(case, theta_deg=16.0, H_over_d_range=(9.0, 11.0), grid_points=21)
         assert list(row["mdot_star"]) == list(sweep.curves["mdot_star"])
         assert row["n_branches"] == len(sweep.branches)
 

@@ -17,7 +17,7 @@ from cli_support import REPO, SMOOTH, invoke
 matplotlib.use("Agg")
 
 DATA = REPO / "tests" / "data" / "synthetic_smooth.csv"
-SWEEP_ARGS = dict(theta_deg=[15.5, 16.0], hd_range=(8.0, 12.0), grid_points=41)
+SWEEP_ARGS = dict(theta_deg=[15.5, 16.0], H_over_d_range=(8.0, 12.0), grid_points=41)
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +125,7 @@ def test_states_at_a_depth_and_at_a_feed():
 
 def test_compare_and_its_files(tmp_path):
     case = chutecli.load_case(SMOOTH)
-    res = chutecli.compare(case, DATA, grid_points=21, hd_range=(1.0, 30.0))
+    res = chutecli.compare(case, DATA, grid_points=21, H_over_d_range=(1.0, 30.0))
     assert len(res.points) == 21 and "overall" in res.metrics
     result = invoke(["compare", SMOOTH, "--data", DATA, "-n", "21", "--hd", "1:30", "--no-plot",
                      "--out", tmp_path / "cli"])
@@ -137,7 +137,7 @@ def test_compare_and_its_files(tmp_path):
 @pytest.mark.parametrize("function, kwargs, error, text", [
     ("sweep", {"theta_deg": 95}, CaseError, "sweep: theta_deg"),
     ("sweep", {"theta_deg": "15:18:0"}, ArgumentError, "sweep: theta_deg"),
-    ("sweep", {"theta_deg": 16, "hd_range": (10, 5)}, ArgumentError, "sweep: hd_range"),
+    ("sweep", {"theta_deg": 16, "H_over_d_range": (10, 5)}, ArgumentError, "sweep: H_over_d_range"),
     ("sweep", {"theta_deg": 16, "grid_points": 41.5}, ArgumentTypeError, "sweep: grid_points"),
     ("sweep", {"theta_deg": 16, "jobs": 0}, ArgumentError, "sweep: jobs"),
     ("sweep", {"theta_deg": 16, "overshoot": 2}, ArgumentError, "sweep: overshoot"),
@@ -194,7 +194,7 @@ def test_transient_result_writes_the_files_of_chute_transient(tmp_path):
     result = invoke(["transient", SMOOTH, *args, "--no-plot", "--out", tmp_path / "cli"])
     assert result.exit_code == 0, result.stderr
     res = chutecli.transient(chutecli.load_case(SMOOTH), theta_deg=16.0, feed="0:17, 10:19.5", entry="loose",
-                             initial="steady", length=100.0, cells=50, duration=600.0, hd_range=(1.0, 20.0),
+                             initial="steady", length=100.0, cells=50, duration=600.0, H_over_d_range=(1.0, 20.0),
                              grid_points=41)
     res.to_files(tmp_path / "api", plot=False)
     cli_files = {p.name: p for p in (tmp_path / "cli").glob("*.csv")}
@@ -213,3 +213,14 @@ def test_profiles_still_accepts_its_former_argument_name_with_a_deprecation_warn
     assert [s.H_over_d for s in res.solutions] == [6.0]
     with pytest.raises(ArgumentTypeError, match="profiles: hd"), pytest.warns(DeprecationWarning):
         chutecli.profiles(case, hd="6")
+
+
+def test_the_former_name_hd_range_still_works_with_a_deprecation_warning(swept):
+    case = chutecli.default_case()
+    with pytest.warns(DeprecationWarning, match="H_over_d_range"):
+        res = chutecli.sweep(case, theta_deg=16.0, hd_range=(9.0, 11.0), grid_points=21)
+    assert res.H_over_d_range == (9.0, 11.0)
+    with pytest.warns(DeprecationWarning, match="H_over_d_range"):
+        assert res.hd_range == (9.0, 11.0)
+    with pytest.raises(ArgumentError, match="not both"), pytest.warns(DeprecationWarning):
+        chutecli.sweep(case, theta_deg=16.0, hd_range=(9.0, 11.0), H_over_d_range=(9.0, 11.0))

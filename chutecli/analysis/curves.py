@@ -46,7 +46,7 @@ def case_key(case) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=SEED_DEPTHS, trace_options=None):
+def curve_at(case, theta_deg, H_over_d_range, grid_points, overrides=(), seed_depths=SEED_DEPTHS, trace_options=None):
     """One inclination traced and analysed (an InclinationResult), or None if nothing was found.
 
     ``overrides`` are ``section.key=value`` assignments applied to the case
@@ -59,7 +59,7 @@ def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=S
     if overrides:
         case = apply_overrides(case, list(overrides))
     try:
-        res = sweep_inclination(case, float(theta_deg), tuple(hd_range), int(grid_points), seed_depths=seed_depths,
+        res = sweep_inclination(case, float(theta_deg), tuple(H_over_d_range), int(grid_points), seed_depths=seed_depths,
                                 **(trace_options or {}))
     except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError):
         return None
@@ -69,14 +69,14 @@ def curve_at(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=S
 _CACHE: dict = {}
 
 
-def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_depths=SEED_DEPTHS, scheduler=None):
+def curves_for(case, thetas, H_over_d_range, grid_points, jobs=1, progress=None, seed_depths=SEED_DEPTHS, scheduler=None):
     """{θ: InclinationResult or None} for every inclination, cached per (case, θ, range, grid).
 
     ``progress(theta, done, total)`` is called as each inclination finishes.
     With ``jobs > 1`` inclinations run in separate processes, with
     ``scheduler`` on a dask cluster (:func:`chutecli.parallel.executor`).
     """
-    key0 = (case_key(case), tuple(float(v) for v in hd_range), int(grid_points), tuple(seed_depths))
+    key0 = (case_key(case), tuple(float(v) for v in H_over_d_range), int(grid_points), tuple(seed_depths))
     out, todo = {}, []
     for th in thetas:
         key = (key0, float(th))
@@ -89,7 +89,7 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
         from ..parallel import executor
 
         with executor(min(jobs, len(todo)), scheduler) as ex:
-            args = [(case, th, hd_range, grid_points, (), seed_depths) for th in todo]
+            args = [(case, th, H_over_d_range, grid_points, (), seed_depths) for th in todo]
             for i, res in ex.map_unordered(curve_at, args):
                 th = todo[i]
                 out[th] = _CACHE[(key0, th)] = res
@@ -103,7 +103,7 @@ def curves_for(case, thetas, hd_range, grid_points, jobs=1, progress=None, seed_
 # Exact states at given hold-ups / flow rates
 # ---------------------------------------------------------------------------
 
-def states_at_levels(case, theta_deg, name, targets, hd_range, grid_points, stable_only=True,
+def states_at_levels(case, theta_deg, name, targets, H_over_d_range, grid_points, stable_only=True,
                      seed_depths=SEED_DEPTHS):
     """States where functional ``name`` ("holdup" or "flow_rate") equals each target.
 
@@ -123,7 +123,7 @@ def states_at_levels(case, theta_deg, name, targets, hd_range, grid_points, stab
     from .branches import split_branches
 
     n = int(grid_points)
-    trace = trace_inclination(case, float(theta_deg), tuple(hd_range), n, seed_depths=seed_depths)
+    trace = trace_inclination(case, float(theta_deg), tuple(H_over_d_range), n, seed_depths=seed_depths)
     family = ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing)
     cont = Continuation(family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
     branches = [b for b in split_branches(trace.curves) if not b.negligible and (b.stable or not stable_only)]

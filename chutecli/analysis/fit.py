@@ -206,14 +206,14 @@ def overrides_for(params, values):
     return [f"{p.key}={v!r}" for p, v in zip(params, values)]
 
 
-def _task(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options):
+def _task(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options):
     """One (parameter set, inclination): a module-level function for worker processes."""
-    return curve_at(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options)
+    return curve_at(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
 
 
-def _trace_task(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options):
+def _trace_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options):
     """A full trace for the misfit (no per-point solutions): (lite result, branches)."""
-    return lc.trace_for_fit(case, theta, hd_range, grid_points, overrides, seed_depths, trace_options)
+    return lc.trace_for_fit(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
 
 
 def _local_task(case, frame, ref, overrides, grid_points):
@@ -259,14 +259,14 @@ class Fitter:
     Use as a context manager when ``jobs > 1`` (the process pool is closed on exit).
     """
 
-    def __init__(self, case, frame, params, hd_range, grid_points=41, jobs=1, progress=None,
+    def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
                  ftol=1e-6, scheduler=None, warm=False):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
         self.case, self.frame, self.params = case, frame.reset_index(drop=True), list(params)
-        self.hd_range, self.n = tuple(hd_range), int(grid_points)
+        self.H_over_d_range, self.n = tuple(H_over_d_range), int(grid_points)
         self.thetas = sorted(set(float(t) for t in self.frame["theta_deg"]))
         self.jobs, self.progress = int(jobs), progress
         self.seed_depths, self.trace_options = tuple(seed_depths), dict(trace_options or {})
@@ -310,7 +310,7 @@ class Fitter:
                     todo.append((k, th))
         if todo:
             self.evaluations += len({k for k, _ in todo})
-            args = [(self.case, th, self.hd_range, self.n, overrides_for(self.params, k), self.seed_depths,
+            args = [(self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
                      self.trace_options) for k, th in todo]
             if self._pool is not None and len(todo) > 1:
                 for i, res in self._pool.map_unordered(_task, args):
@@ -365,7 +365,7 @@ class Fitter:
         if full:
             self.evaluations += len(full)
             pairs = [(k, th) for k in full for th in self.thetas]
-            args = [(self.case, th, self.hd_range, self.n, overrides_for(self.params, k), self.seed_depths,
+            args = [(self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
                      self.trace_options) for k, th in pairs]
             got = dict(zip(pairs, self._map(_trace_task, args)))
             for k in full:

@@ -122,7 +122,7 @@ def analyse(trace: InclinationTrace, cont: Continuation | None = None, overshoot
                              grid_points=trace.grid.n_points)
 
 
-def sweep_inclination(case, theta_deg, hd_range=None, grid_points=None, overshoot=0.01, progress=None,
+def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, overshoot=0.01, progress=None,
                       seed_depths=SEED_DEPTHS, **trace_options):
     """Trace and analyse one inclination (the unit of work of a sweep).
 
@@ -132,7 +132,7 @@ def sweep_inclination(case, theta_deg, hd_range=None, grid_points=None, overshoo
     import time
 
     t0 = time.perf_counter()
-    lo, hi = hd_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
+    lo, hi = H_over_d_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
     n = int(grid_points or case.numerics.grid_points)
     trace = trace_inclination(case, theta_deg, (lo, hi), n, seed_depths, progress=progress, **trace_options)
     family = ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing)
@@ -156,8 +156,8 @@ class State:
     stable: bool
 
 
-def _states_where(case, theta_deg, name, target, hd_range, grid_points, extra_seed_depths=(), progress=None):
-    lo, hi = hd_range
+def _states_where(case, theta_deg, name, target, H_over_d_range, grid_points, extra_seed_depths=(), progress=None):
+    lo, hi = H_over_d_range
     n = int(grid_points or case.numerics.grid_points)
     depths = tuple(SEED_DEPTHS) + tuple(extra_seed_depths)
     trace = trace_inclination(case, theta_deg, (lo, hi), n, seed_depths=depths, progress=progress)
@@ -182,15 +182,15 @@ def states_on_trace(case, trace: InclinationTrace, name, target):
     return sorted(states, key=lambda s: (s.solution.H_over_d, -s.solution.nu_mean))
 
 
-def states_at_depth(case, theta_deg, H_over_d, hd_range=None, grid_points=None, progress=None):
+def states_at_depth(case, theta_deg, H_over_d, H_over_d_range=None, grid_points=None, progress=None):
     """Every traced solution at one H/d, with its branch and stability."""
-    lo, hi = hd_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
+    lo, hi = H_over_d_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
     lo, hi = min(lo, H_over_d), max(hi, H_over_d)
     return _states_where(case, theta_deg, "parameter", float(np.log(H_over_d)), (lo, hi), grid_points,
                          (H_over_d,), progress)[0]
 
 
-def states_at_feed(case, theta_deg, flow_rate, hd_range=None, grid_points=None, progress=None):
+def states_at_feed(case, theta_deg, flow_rate, H_over_d_range=None, grid_points=None, progress=None):
     """Every traced solution carrying the feed ṁ* = ``flow_rate``, with its H/d, branch and stability."""
-    lo, hi = hd_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
+    lo, hi = H_over_d_range or (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
     return _states_where(case, theta_deg, "flow_rate", float(flow_rate), (lo, hi), grid_points, (), progress)[0]

@@ -114,7 +114,7 @@ def lite_result(trace):
     return (res if rows else None), branches
 
 
-def trace_for_fit(case, theta_deg, hd_range, grid_points, overrides=(), seed_depths=None, trace_options=None):
+def trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides=(), seed_depths=None, trace_options=None):
     """(lite InclinationResult or None, branches or None): a full trace, as :func:`curve_at` but lighter."""
     from ..case import apply_overrides
     from ..tracing import SEED_DEPTHS, trace_inclination
@@ -122,7 +122,7 @@ def trace_for_fit(case, theta_deg, hd_range, grid_points, overrides=(), seed_dep
     if overrides:
         case = apply_overrides(case, list(overrides))
     try:
-        trace = trace_inclination(case, float(theta_deg), tuple(hd_range), int(grid_points),
+        trace = trace_inclination(case, float(theta_deg), tuple(H_over_d_range), int(grid_points),
                                   seed_depths=seed_depths or SEED_DEPTHS, **(trace_options or {}))
         res, branches = lite_result(trace)
     except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError):

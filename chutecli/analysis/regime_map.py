@@ -89,7 +89,7 @@ class MapSetup:
     case: object
     parameter: str  # "theta" or a key of numerics.chute_folds.SECOND_PARAMETERS
     q_range: tuple
-    hd_range: tuple
+    H_over_d_range: tuple
     grid_points: int
     theta_deg: float | None = None  # the fixed inclination when the parameter is not θ
 
@@ -98,8 +98,8 @@ class MapSetup:
         from ..numerics.chute_folds import case_key
 
         if self.parameter == "theta":
-            return self.case.with_flow(theta_deg=float(q), H_over_d=self.hd_range[0])
-        c = self.case.with_flow(theta_deg=self.theta_deg, H_over_d=self.hd_range[0])
+            return self.case.with_flow(theta_deg=float(q), H_over_d=self.H_over_d_range[0])
+        c = self.case.with_flow(theta_deg=self.theta_deg, H_over_d=self.H_over_d_range[0])
         return c.replace(**{case_key(self.parameter): float(q)})
 
     def reference_q(self):
@@ -127,7 +127,7 @@ class MapSetup:
                                                      "q_weight": (4.0 / span) ** 2})
 
     def bounds(self):
-        return {"q": tuple(self.q_range), "p": (float(np.log(self.hd_range[0])), float(np.log(self.hd_range[1])))}
+        return {"q": tuple(self.q_range), "p": (float(np.log(self.H_over_d_range[0])), float(np.log(self.H_over_d_range[1])))}
 
 
 def _y_mu(start: FoldStart):
@@ -149,7 +149,7 @@ def initial_sweep(setup: MapSetup, q: float):
 
     t0 = time.perf_counter()
     case = setup.flow_case(q)
-    trace = trace_inclination(case, case.flow.theta_deg, setup.hd_range, setup.grid_points)
+    trace = trace_inclination(case, case.flow.theta_deg, setup.H_over_d_range, setup.grid_points)
     cont = Continuation(ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing),
                         **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
     result = analyse(trace, cont, case_name=case.name)

@@ -75,14 +75,14 @@ def compare(
     holdups = list(measured.frame["m_T_star"])
     if prof is not None and (prof.frame["key"] == "m_T_star").any():
         holdups += list(prof.frame["key_value"])
-    hd_range = _data_hd_range(hd, case, holdups)
+    H_over_d_range = _data_hd_range(hd, case, holdups)
     with _writing(target, where):
         _warn_bases(measured, case)
         err.print(measured.describe(), highlight=False, soft_wrap=True)
-        _compare_into(case, measured, prof, n, hd_range, jobs, target, plot)
+        _compare_into(case, measured, prof, n, H_over_d_range, jobs, target, plot)
 
 
-def _compare_into(case, measured, prof, n, hd_range, jobs, target, plot):
+def _compare_into(case, measured, prof, n, H_over_d_range, jobs, target, plot):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ..workflows import compare as compare_with
@@ -98,7 +98,7 @@ def _compare_into(case, measured, prof, n, hd_range, jobs, target, plot):
                 bar.update(task, completed=msg.done, description=str(msg))
             _stage(str(msg))
         try:
-            result = compare_with(case, measured, prof, hd_range=hd_range, grid_points=n, jobs=jobs, progress=note)
+            result = compare_with(case, measured, prof, H_over_d_range=H_over_d_range, grid_points=n, jobs=jobs, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:
@@ -107,8 +107,8 @@ def _compare_into(case, measured, prof, n, hd_range, jobs, target, plot):
     profile_results = list(result.profile_results) if prof is not None else None
     written = result.to_files(target, plot=plot and case.output.plot)
     _synthetic_note(measured)
-    out.print(_metrics_table(f"{case.name}: data against computed curves (N = {n}, H/d {hd_range[0]:.3g}–"
-                             f"{hd_range[1]:.3g})", metric))
+    out.print(_metrics_table(f"{case.name}: data against computed curves (N = {n}, H/d {H_over_d_range[0]:.3g}–"
+                             f"{H_over_d_range[1]:.3g})", metric))
     missing = [t for t, r in results.items() if r is None]
     if missing:
         out.print(f"no computed curve at θ = {', '.join(f'{t:g}°' for t in missing)}: those points have no "

@@ -75,17 +75,17 @@ def fit(
     measured = _read_data(data, case)
     if len(measured.frame) <= len(params):
         _fail(f"{measured.path}: {len(measured.frame)} point(s) cannot determine {len(params)} parameter(s)")
-    hd_range = _data_hd_range(hd, case, measured.frame["m_T_star"])
+    H_over_d_range = _data_hd_range(hd, case, measured.frame["m_T_star"])
     with _writing(target, where):
         _warn_bases(measured, case)
         err.print(measured.describe(), highlight=False, soft_wrap=True)
-        flagged = _fit_into(case, measured, params, (vary, list(bounds or ())), hd_range, grid_points, jobs, residual, grid,
+        flagged = _fit_into(case, measured, params, (vary, list(bounds or ())), H_over_d_range, grid_points, jobs, residual, grid,
                             starts, max_evals, target, plot, design)
     if strict and flagged:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
-def _fit_into(case, measured, params, vary_bounds, hd_range, grid_points, jobs, residual, grid, starts, max_evals, target,
+def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, jobs, residual, grid, starts, max_evals, target,
               plot, design=8):
     from ..workflows import fit as fit_to
 
@@ -96,7 +96,7 @@ def _fit_into(case, measured, params, vary_bounds, hd_range, grid_points, jobs, 
             _stage(str(msg))
         try:
             fitted = fit_to(case, measured, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
-                            grid_points=grid_points, hd_range=hd_range, jobs=jobs, progress=note,
+                            grid_points=grid_points, H_over_d_range=H_over_d_range, jobs=jobs, progress=note,
                             design=design)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
@@ -106,7 +106,7 @@ def _fit_into(case, measured, params, vary_bounds, hd_range, grid_points, jobs, 
     written = fitted.to_files(target, plot=plot and case.output.plot)
     _synthetic_note(measured)
     table = Table(title=f"{case.name}: fit to {len(measured.frame)} points (N = {grid_points}, H/d "
-                        f"{hd_range[0]:.3g}–{hd_range[1]:.3g})", title_justify="left")
+                        f"{H_over_d_range[0]:.3g}–{H_over_d_range[1]:.3g})", title_justify="left")
     for col in ("parameter", "start", "fitted", "± std. error", "95 % interval", "Jacobian 95 %", "bounds"):
         table.add_column(col, justify="left" if col == "parameter" else "right")
     for p in result.parameters:

@@ -83,7 +83,7 @@ def map_(
                 _bad("--theta", f"with --vary, one inclination in degrees; got {theta!r}")
         else:
             theta_arg = None
-    hd_range = _parse_hd_range(hd, case)
+    H_over_d_range = _parse_hd_range(hd, case)
     n = int(_grid_points(grid_points) or case.numerics.grid_points)
     target, where = _target(out_dir, case, "-map")
     with _writing(target, where):
@@ -92,7 +92,7 @@ def map_(
                 st.update(str(msg))
                 _stage(str(msg))
             try:
-                result = map_workflow(case, theta_arg, hd_range, vary=vary, vary_range=vary_range, starts=starts,
+                result = map_workflow(case, theta_arg, H_over_d_range, vary=vary, vary_range=vary_range, starts=starts,
                                       check=check, grid_points=n, jobs=jobs, progress=note)
             except SolverError as exc:
                 _fail(str(exc), EXIT_NOT_CONVERGED)

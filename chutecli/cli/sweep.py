@@ -53,26 +53,26 @@ def sweep(
     if scheduler is not None:
         case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     thetas = _parse_thetas(theta, case)
-    hd_range = _parse_hd_range(hd, case)
+    H_over_d_range = _parse_hd_range(hd, case)
     n = int(_grid_points(grid_points) or case.numerics.grid_points)
     target, where = _target(out_dir, case, "-sweep")
     for th in thetas:
-        _with_flow(case, th, hd_range[0])  # validates each θ like the file does
+        _with_flow(case, th, H_over_d_range[0])  # validates each θ like the file does
     other = _other_free_surface(case) if compare_free_surface else None
     plot = plot and case.output.plot
 
     with _writing(target, where) as folder:
-        results = _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume)
+        results = _sweep_into(folder, case, thetas, H_over_d_range, n, overshoot, jobs, target, resume)
         results.to_files(target, plot=plot, inclinations=False)  # the inclinations are written as they finish
         _print_sweep(case, results.inclinations, target, plot)
         if other is not None:
             sub = free_surface_comparison_folder(target, other)
-            second = _sweep_into(folder, other, thetas, hd_range, n, overshoot, jobs, sub, resume)
+            second = _sweep_into(folder, other, thetas, H_over_d_range, n, overshoot, jobs, sub, resume)
             write_free_surface_comparison(results, second, target, plot=plot)
             out.print(f"wrote {sub}/ and {target}/curves-compare.png", highlight=False)
 
 
-def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resume):
+def _sweep_into(folder, case, thetas, H_over_d_range, n, overshoot, jobs, target, resume):
     """Every inclination of a sweep, written to inclinations/ as each finishes (for --resume)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -93,7 +93,7 @@ def _sweep_into(folder, case, thetas, hd_range, n, overshoot, jobs, target, resu
                 bar.update(task, description=str(msg) + ("" if bar.tasks[0].completed else first_run))
                 if msg.startswith("resuming"):
                     err.print(str(msg), highlight=False, soft_wrap=True)
-            result = sweep_cases(case, thetas, hd_range, n, jobs=jobs, overshoot=overshoot, progress=note,
+            result = sweep_cases(case, thetas, H_over_d_range, n, jobs=jobs, overshoot=overshoot, progress=note,
                                  checkpoint=target, resume=resume)
     except SolverError as exc:  # no curve at any inclination
         _fail(str(exc), EXIT_NOT_CONVERGED)

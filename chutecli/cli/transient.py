@@ -84,12 +84,12 @@ def transient(
     if snapshots * settings.cells > MAX_XT_VALUES:
         _fail(f"--every: {snapshots:.3g} snapshots of {settings.cells} cells would keep {snapshots * settings.cells:.3g} "
               f"hold-ups in memory and in xt.csv (at most {MAX_XT_VALUES:.0e}); give a larger --every")
-    hd_range = _parse_hd_range(hd, case)
+    H_over_d_range = _parse_hd_range(hd, case)
     n = int(_grid_points(grid_points) or case.numerics.grid_points)
     th = case.flow.theta_deg
     target, where = _target(out_dir, case, "-transient")
     with _writing(target, where):
-        result, written = _transient_into(case, th, length, feed, entry, initial, duration, cells, every, hd_range, n,
+        result, written = _transient_into(case, th, length, feed, entry, initial, duration, cells, every, H_over_d_range, n,
                                           settings, target, plot)
     for note in result.notes:
         err.print(f"[yellow]warning:[/] {escape(note)}", highlight=False)
@@ -116,7 +116,7 @@ def transient(
     out.print(f"wrote {target}/ ({', '.join(written)})", highlight=False)
 
 
-def _transient_into(case, th, length, feed, entry, initial, duration, cells, every, hd_range, n, settings, target,
+def _transient_into(case, th, length, feed, entry, initial, duration, cells, every, H_over_d_range, n, settings, target,
                     plot):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -125,8 +125,8 @@ def _transient_into(case, th, length, feed, entry, initial, duration, cells, eve
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("t = {task.completed:.0f}"),
                TimeElapsedColumn())
     with Progress(*columns, console=err, transient=True) as bar:
-        task = bar.add_task(f"tracing the steady curves of {case.name} at θ = {th:g}° (H/d {hd_range[0]:g}–"
-                            f"{hd_range[1]:g}, N = {n}){_first_run_hint(progress=True)}", total=settings.duration)
+        task = bar.add_task(f"tracing the steady curves of {case.name} at θ = {th:g}° (H/d {H_over_d_range[0]:g}–"
+                            f"{H_over_d_range[1]:g}, N = {n}){_first_run_hint(progress=True)}", total=settings.duration)
 
         def note(msg):
             if getattr(msg, "done", None) is not None:
@@ -136,7 +136,7 @@ def _transient_into(case, th, length, feed, entry, initial, duration, cells, eve
                 _stage(str(msg))
         try:
             result = simulate_chute(case, length=length, feed=feed, entry=entry, initial=initial, duration=duration,
-                                    cells=cells, every=every, hd_range=hd_range, grid_points=n, progress=note)
+                                    cells=cells, every=every, H_over_d_range=H_over_d_range, grid_points=n, progress=note)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:  # e.g. a [transient] value of the case out of range

@@ -185,7 +185,7 @@ def _profile_rows(profile_results):
     return rows
 
 
-def write_compare(target: Path, case, data, rows, metric, results, hd_range, grid_points, plot=True,
+def write_compare(target: Path, case, data, rows, metric, results, H_over_d_range, grid_points, plot=True,
                   profile_results=None, profile_data=None):
     """comparison.csv, metrics.json, compare.png (and profiles.csv, profiles.png) — all or nothing."""
     label = data_label(data.frame)
@@ -196,7 +196,7 @@ def write_compare(target: Path, case, data, rows, metric, results, hd_range, gri
             "case": case.name,
             "data": {"file": data.path, "columns_used": data.used, "columns_ignored": data.ignored,
                      "n_points": len(data.frame), "source": label or "as given in the file (not labelled synthetic)"},
-            "H_over_d_range": list(hd_range), "grid_points": grid_points,
+            "H_over_d_range": list(H_over_d_range), "grid_points": grid_points,
             **metric,
             "definitions": METRIC_NOTES,
             "comparison_columns": POINT_NOTES,
@@ -225,12 +225,12 @@ def write_compare(target: Path, case, data, rows, metric, results, hd_range, gri
     return written
 
 
-def fit_summary(case, data, fit, hd_range, grid_points, settings):
+def fit_summary(case, data, fit, H_over_d_range, grid_points, settings):
     return {
         "case": case.name,
         "data": {"file": data.path, "columns_used": data.used, "n_points": len(data.frame),
                  "source": data_label(data.frame) or "as given in the file (not labelled synthetic)"},
-        "H_over_d_range": list(hd_range), "grid_points": grid_points, "settings": settings,
+        "H_over_d_range": list(H_over_d_range), "grid_points": grid_points, "settings": settings,
         "parameters": fit.parameters,
         "misfit": {"chi2_start": fit.chi2_start, "chi2_best": fit.chi2_best, "n_points": fit.n_points,
                    "dof": fit.dof, "reduced_chi2": fit.reduced_chi2,
@@ -259,7 +259,7 @@ def fit_summary(case, data, fit, hd_range, grid_points, settings):
     }
 
 
-def write_fit(target: Path, case, fitted_case, data, fit, rows_start, rows_best, before, after, hd_range,
+def write_fit(target: Path, case, fitted_case, data, fit, rows_start, rows_best, before, after, H_over_d_range,
               grid_points, settings, plot=True):
     """fit.json, fit-points.csv, fitted-case.toml, fit.png — all or nothing."""
     from ..case import dump_case_toml
@@ -267,7 +267,7 @@ def write_fit(target: Path, case, fitted_case, data, fit, rows_start, rows_best,
     label = data_label(data.frame)
     written = ["fit.json", "fit-points.csv", "fitted-case.toml"]
     with staged_directory(target) as stage:
-        write_atomic(stage / "fit.json", to_json(fit_summary(case, data, fit, hd_range, grid_points, settings)))
+        write_atomic(stage / "fit.json", to_json(fit_summary(case, data, fit, H_over_d_range, grid_points, settings)))
         both = rows_best.copy()
         both.insert(list(both.columns).index("mdot_pred"), "mdot_pred_start", rows_start["mdot_pred"].to_numpy())
         both.insert(list(both.columns).index("residual"), "residual_start", rows_start["residual"].to_numpy())

@@ -61,7 +61,7 @@ def map_summary(result) -> dict:
         "second_parameter": result.parameter,
         "parameter_range": list(result.q_range),
         "theta_deg_fixed": result.theta_deg_fixed,
-        "H_over_d_range": list(result.hd_range),
+        "H_over_d_range": list(result.H_over_d_range),
         "grid_points": result.grid_points,
         "starting_sweeps": [float(q) for q in result.start_values],
         "loci": result.loci_summary,

@@ -50,12 +50,12 @@ COLUMN_NOTES = {
 }
 
 
-def fingerprint(case, theta_deg, hd_range, grid_points, overshoot) -> str:
+def fingerprint(case, theta_deg, H_over_d_range, grid_points, overshoot) -> str:
     """What an inclination's result depends on: a rerun with --resume reuses it only if equal."""
     d = case.to_dict()
     for section in ("output", "sweep", "flow", "transient", "name", "description", "parallel"):
         d.pop(section, None)
-    key = json.dumps({"case": d, "theta": float(theta_deg), "hd": [float(v) for v in hd_range],
+    key = json.dumps({"case": d, "theta": float(theta_deg), "hd": [float(v) for v in H_over_d_range],
                       "n": int(grid_points), "overshoot": float(overshoot), "version": __version__},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
@@ -131,10 +131,10 @@ def jumps_rows(results) -> list[dict]:
     return [r for res in results for r in res.jumps]
 
 
-def sweep_summary(case, results, hd_range, grid_points) -> dict:
+def sweep_summary(case, results, H_over_d_range, grid_points) -> dict:
     return {
         "case": case.name,
-        "H_over_d_range": list(hd_range),
+        "H_over_d_range": list(H_over_d_range),
         "grid_points": grid_points,
         "inclinations": [
             {
@@ -156,13 +156,13 @@ def sweep_summary(case, results, hd_range, grid_points) -> dict:
     }
 
 
-def write_combined(case, results, out: Path, hd_range, grid_points, plot=True):
+def write_combined(case, results, out: Path, H_over_d_range, grid_points, plot=True):
     """curves.csv, jumps.csv, sweep.json and curves.png for all finished inclinations."""
     results = sorted(results, key=lambda r: r.theta_deg)
     with staged_directory(Path(out)) as stage:
         write_rows_csv(stage / "curves.csv", curves_rows(results), CURVE_COLUMNS)
         write_rows_csv(stage / "jumps.csv", jumps_rows(results), JUMP_COLUMNS)
-        write_atomic(stage / "sweep.json", to_json(sweep_summary(case, results, hd_range, grid_points)))
+        write_atomic(stage / "sweep.json", to_json(sweep_summary(case, results, H_over_d_range, grid_points)))
         if plot:
             from .figures import plot_curves
 

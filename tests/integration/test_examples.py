@@ -36,7 +36,7 @@ def test_figure18_three_states_at_one_depth_the_middle_one_unstable():
 
 
 def test_hysteresis_moves_up_the_curve_as_the_chute_steepens():
-    result = hysteresis_study.main(grid_points=41, hd_range=(1.0, 30.0))
+    result = hysteresis_study.main(grid_points=41, H_over_d_range=(1.0, 30.0))
     h = result.hysteresis
     several = h[h["stable_states"] >= 2]
     at15, at16 = several[several["theta_deg"] == 15.0], several[several["theta_deg"] == 16.0]
