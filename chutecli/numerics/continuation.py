@@ -343,37 +343,8 @@ class Continuation:
         Each trial is a corrector solve at arclength c from ``left``; the
         bracket [a, b] shrinks until it is below ``tol``.
         """
-        a, b = 0.0, right.s - left.s
-        fa, fb = fn(left), fn(right)
-        best = right
-        side = 0
-        for _ in range(60):
-            if b - a < tol:
-                break
-            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-            if not (a < c < b):
-                c = 0.5 * (a + b)
-            pt = self.step_from(left, c)
-            if pt is None:
-                c = 0.5 * (a + b)
-                pt = self.step_from(left, c)
-                if pt is None:
-                    break
-            fc = fn(pt)
-            best = pt
-            if abs(fc) <= ftol:
-                break
-            if np.sign(fc) == np.sign(fa):
-                a, fa = c, fc
-                if side == -1:
-                    fb *= 0.5
-                side = -1
-            else:
-                b, fb = c, fc
-                if side == 1:
-                    fa *= 0.5
-                side = 1
-        return best
+        return illinois(lambda c: self.step_from(left, c), fn, right.s - left.s, fn(left), fn(right), tol, ftol,
+                        best=right, retry_midpoint=True)
 
     # --- the loop -----------------------------------------------------------
     def trace(self, x0, p0, direction=+1, p_bounds=(-np.inf, np.inf), stop=None, events=("parameter",),
@@ -470,3 +441,44 @@ class Continuation:
         if best is not None:
             best.kind = "boundary"
         return best
+
+
+def illinois(step, fn, length, f_left, f_right, tol, ftol=0.0, best=None, retry_midpoint=False):
+    """Illinois regula falsi in arclength c ∈ (0, length) for fn(step(c)) = 0.
+
+    ``step(c)`` is a corrector solve at arclength c from the left end (None
+    when it fails); fn changes sign from ``f_left`` to ``f_right``.  Stops
+    when the bracket is below ``tol`` or |fn| ≤ ``ftol``; returns the last
+    point solved (``best`` if none).  ``retry_midpoint``: a failed trial is
+    tried once more at the bracket's midpoint before giving up.  Used by the
+    curve's events and by the fold loci's (:mod:`.folds`).
+    """
+    a, b, fa, fb = 0.0, length, f_left, f_right
+    side = 0
+    for _ in range(60):
+        if b - a < tol:
+            break
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (a < c < b):
+            c = 0.5 * (a + b)
+        pt = step(c)
+        if pt is None and retry_midpoint:
+            c = 0.5 * (a + b)
+            pt = step(c)
+        if pt is None:
+            break
+        fc = fn(pt)
+        best = pt
+        if abs(fc) <= ftol:
+            break
+        if np.sign(fc) == np.sign(fa):
+            a, fa = c, fc
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b, fb = c, fc
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return best

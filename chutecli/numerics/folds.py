@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import banded
+from .continuation import illinois
 
 FOLD_DEFAULTS = {
     "ds": 0.05,
@@ -452,33 +453,7 @@ class FoldContinuation:
 
     def _root(self, left: FoldPoint, right: FoldPoint, fn, tol, ftol=0.0):
         """Illinois secant in arclength for fn(point) = 0 between two points of the locus."""
-        a, b = 0.0, right.s - left.s
-        fa, fb = fn(left), fn(right)
-        best, side = None, 0
-        for _ in range(60):
-            if b - a < tol:
-                break
-            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-            if not (a < c < b):
-                c = 0.5 * (a + b)
-            pt = self.correct(left, c)
-            if pt is None:
-                break
-            fc = fn(pt)
-            best = pt
-            if abs(fc) <= ftol:
-                break
-            if np.sign(fc) == np.sign(fa):
-                a, fa = c, fc
-                if side == -1:
-                    fb *= 0.5
-                side = -1
-            else:
-                b, fb = c, fc
-                if side == 1:
-                    fa *= 0.5
-                side = 1
-        return best
+        return illinois(lambda c: self.correct(left, c), fn, right.s - left.s, fn(left), fn(right), tol, ftol)
 
 
 def trace_both_ways(cont: FoldContinuation, y, mu, q, b, c, bounds=None, stop=None, progress=None):
