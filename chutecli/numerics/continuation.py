@@ -409,10 +409,7 @@ class Continuation:
                 reason = why
                 break
             pt = new
-            if new.iterations <= opts["target_iterations"] - 1:
-                ds = min(ds * 1.5, opts["ds_max"])
-            elif new.iterations > opts["target_iterations"] + 1:
-                ds = max(ds * 0.6, opts["ds_min"])
+            ds = adapted_step(ds, new.iterations, opts)
         points.sort(key=lambda q: q.s)
         return Trace(points, found, reason)
 
@@ -482,3 +479,16 @@ def illinois(step, fn, length, f_left, f_right, tol, ftol=0.0, best=None, retry_
                 fa *= 0.5
             side = 1
     return best
+
+
+def adapted_step(ds, iterations, opts):
+    """The next arclength step: longer after an easy corrector solve, shorter after a hard one.
+
+    ``opts``: ``target_iterations``, ``ds_min``, ``ds_max`` (the corrector's
+    iteration count steers the step).
+    """
+    if iterations <= opts["target_iterations"] - 1:
+        return min(ds * 1.5, opts["ds_max"])
+    if iterations > opts["target_iterations"] + 1:
+        return max(ds * 0.6, opts["ds_min"])
+    return ds

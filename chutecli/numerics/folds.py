@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import banded
-from .continuation import illinois
+from .continuation import adapted_step, illinois
 
 FOLD_DEFAULTS = {
     "ds": 0.05,
@@ -444,10 +444,7 @@ class FoldContinuation:
                 reason = why
                 break
             pt = new
-            if new.iterations <= opts["target_iterations"] - 1:
-                ds = min(ds * 1.5, opts["ds_max"])
-            elif new.iterations > opts["target_iterations"] + 1:
-                ds = max(ds * 0.6, opts["ds_min"])
+            ds = adapted_step(ds, new.iterations, opts)
         points.sort(key=lambda p: p.s)
         return FoldTrace(points, cusps, reason)
 
