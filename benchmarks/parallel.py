@@ -112,21 +112,8 @@ def warm(cluster):
         return time.perf_counter() - t
 
 
-BURN = "import time\nt = time.perf_counter()\ns = 0\nfor i in range(6_000_000):\n    s += i\nprint(time.perf_counter() - t)\n"
-
-
-def parallel_capacity():
-    """Effective parallelism of the machine now: 2 × (a CPU-bound loop alone) / (two at once); 2.0 = two free cores."""
-    def once(k):
-        t = time.perf_counter()
-        procs = [subprocess.Popen([sys.executable, "-c", BURN], stdout=subprocess.PIPE) for _ in range(k)]
-        for pr in procs:
-            pr.communicate()
-        return time.perf_counter() - t
-
-    alone = min(once(1) for _ in range(2))
-    pair = min(once(2) for _ in range(2))
-    return {"alone_s": alone, "two_at_once_s": pair, "effective_parallelism": 2.0 * alone / pair}
+# the machine check of benchmarks/run.py, so both report the same measure
+from bench.sweep_runs import parallel_capacity  # noqa: E402
 
 
 # ---------------------------------------------------------------------------
