@@ -80,7 +80,7 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
     """
     import threading
 
-    from .numerics.compiled import enabled
+    from .numerics.compiled import enabled_for_workers
 
     os.environ[SERVER_DEATHSIG_ENV] = "1" if threading.current_thread() is threading.main_thread() else "0"
     if sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods():
@@ -91,7 +91,7 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                # decided here, once: on a first run, every worker takes the numpy path with
                                # this process even if the background compile finishes during the run
-                               initargs=(enabled(),))
+                               initargs=(enabled_for_workers(),))
 
 
 # ---------------------------------------------------------------------------

@@ -54,6 +54,55 @@ def test_a_cold_cache_answers_on_numpy_and_compiles_in_the_background(monkeypatc
     assert started == [True]
 
 
+def test_workers_get_the_same_decision_as_this_process(monkeypatch, mark):
+    """process_pool's setting for the workers: enabled()'s answer, taken without numba when it can be."""
+    started = []
+    monkeypatch.setattr(compiled, "_start_warm_process", lambda: started.append(True))
+    monkeypatch.setenv("CHUTECLI_KERNELS", "numba")  # restored after the test
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "background")
+    for ready_beside in (False, True):
+        monkeypatch.setattr(compiled, "_ready_beside_sources", lambda: ready_beside)
+        for warm in (False, True):
+            if warm:
+                mark.write_text("ready\n")
+            elif mark.exists():
+                mark.unlink()
+            with kernels(True):
+                # the mark beside the sources is the real one wherever numba caches there, so a
+                # True from it comes only with a warm cache
+                if ready_beside and not warm:
+                    continue
+                assert compiled.enabled_for_workers() is warm
+                assert compiled.enabled() is warm
+    assert started  # the cold case went through enabled(), which starts the compile
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")
+    with kernels(True):
+        assert compiled.enabled_for_workers()  # a compile in the workers, as before the first-run change
+    with kernels(False):
+        assert not compiled.enabled_for_workers()
+
+
+def test_the_workers_decision_needs_no_numba_in_this_process_when_the_cache_is_warm():
+    """A --jobs parent runs no kernel: importing numba there only delayed the first worker (issue 16)."""
+    code = ("import os, sys; os.environ['CHUTECLI_FIRST_RUN'] = 'background'\n"
+            "from chutecli.numerics import compiled\n"
+            "beside = compiled._ready_beside_sources()\n"
+            "print(beside, compiled.enabled_for_workers(), 'numba' in sys.modules)\n"
+            "mark = compiled.ready_mark()\n"
+            "inside = mark is not None and os.path.dirname(mark) == os.path.join(os.path.dirname(compiled.__file__), '__pycache__')\n"
+            "print(inside, compiled.ready())\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    beside, for_workers, numba_loaded, inside, ready = (w == "True" for w in out)
+    if inside:  # numba caches beside the sources here: the fast look agrees with numba's
+        assert beside == ready
+    if beside:
+        assert for_workers and not numba_loaded
+    else:
+        assert numba_loaded  # it had to ask numba
+
+
 def test_the_cli_asks_for_background_compiles_and_keeps_an_explicit_choice(monkeypatch):
     monkeypatch.setenv("CHUTECLI_FIRST_RUN", "")  # so that monkeypatch restores the variable after the test
     monkeypatch.delenv("CHUTECLI_FIRST_RUN")

@@ -119,6 +119,37 @@ def ready_mark():
     return os.path.join(folder, f"chutecli-kernels-{sources_digest()[:16]}-numba{numba.__version__}.ready")
 
 
+def _ready_beside_sources() -> bool:
+    """Whether the ready mark is in the package's own ``__pycache__`` (where numba caches an ordinary install),
+    found without importing numba: True only when it is there; False says nothing."""
+    try:
+        from importlib.metadata import version
+
+        name = f"chutecli-kernels-{sources_digest()[:16]}-numba{version('numba')}.ready"
+    except Exception:  # noqa: BLE001  (no metadata, unreadable sources: ask numba instead)
+        return False
+    return os.path.exists(os.path.join(os.path.dirname(__file__), "__pycache__", name))
+
+
+def enabled_for_workers() -> bool:
+    """The kernel setting worker processes are started with (:func:`chutecli.parallel.process_pool`).
+
+    The same decision :func:`enabled` takes, without importing numba here when
+    that is not needed to take it: a ``chute sweep --jobs 2`` parent runs no
+    kernel itself, and importing numba and the kernel modules before the
+    first worker starts cost it ~1 s (the local pool was 18 % slower than
+    before the first-run change on the benchmark sweep, issue 16).  Only a
+    background first run with a cold cache must switch the workers off, so
+    numba is asked only when the ready mark is not where an ordinary install
+    keeps it.  A worker whose numba fails still falls back on its own.
+    """
+    if _state["checked"] or not _state["on"]:
+        return _state["on"]
+    if _first_run() != "background" or _ready_beside_sources():
+        return True
+    return enabled()
+
+
 def ready() -> bool:
     """Whether the kernels are compiled into numba's disk cache (by :mod:`chutecli.warm_kernels`), so loading them takes ~1 s."""
     mark = ready_mark()
