@@ -59,11 +59,45 @@ def die_with_parent() -> None:
         os._exit(1)
 
 
-def _worker_init(kernels_on) -> None:
+def _worker_init(kernels_on, conditions=()) -> None:
     from .numerics.compiled import one_thread_per_process
 
     die_with_parent()
     one_thread_per_process(kernels_on)
+    _register(conditions)
+
+
+def registered_conditions() -> tuple:
+    """The free-surface conditions registered in this process beyond the built-in ones, to be registered in
+    every worker too (:func:`chutecli.model.free_surface.register` in a user's program reaches only the
+    registry of that program's process; a worker imports the package afresh).
+
+    They travel pickled, by reference to their class: a class defined in ``__main__`` cannot be found by a
+    worker, so it is left out with a warning (define it in an importable module to use it with ``--jobs``).
+    """
+    from .model.free_surface import BUILTIN_FREE_SURFACES, FREE_SURFACES
+
+    out = []
+    for name, cond in FREE_SURFACES.items():
+        if name in BUILTIN_FREE_SURFACES:
+            continue
+        if type(cond).__module__ == "__main__":
+            import warnings
+
+            warnings.warn(f"free-surface condition {name!r} is defined in __main__ and cannot reach worker "
+                          "processes; define it in an importable module to use it with --jobs or a cluster",
+                          RuntimeWarning, stacklevel=3)
+            continue
+        out.append(cond)
+    return tuple(out)
+
+
+def _register(conditions) -> None:
+    from .model.free_surface import FREE_SURFACES, register
+
+    for cond in conditions:
+        if cond.name not in FREE_SURFACES:
+            register(cond)
 
 
 #: Tells the fork server whether it was started by the caller's main thread (see worker_preload).
@@ -91,7 +125,7 @@ def process_pool(jobs: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
                                # decided here, once: on a first run, every worker takes the numpy path with
                                # this process even if the background compile finishes during the run
-                               initargs=(enabled_for_workers(),))
+                               initargs=(enabled_for_workers(), registered_conditions()))
 
 
 # ---------------------------------------------------------------------------
@@ -112,13 +146,15 @@ def scheduler_address(explicit=None, case=None):
     return None
 
 
-def _run_task(fn, args):
-    """A task on a dask worker: one scan thread (the cluster spreads the work), a log line on a first compile."""
+def _run_task(fn, args, conditions=()):
+    """A task on a dask worker: one scan thread (the cluster spreads the work), a log line on a first compile,
+    the caller's registered free-surface conditions (:func:`registered_conditions`)."""
     import logging
 
     from .numerics import compiled
 
     compiled.set_scan_threads(1)
+    _register(conditions)
     # Asked once per worker process: looking at the on-disk cache costs milliseconds, a task's whole overhead.
     if not _run_task.__dict__.get("checked"):
         _run_task.checked = True
@@ -196,7 +232,8 @@ class DaskExecutor:
         from distributed import as_completed
 
         arg_tuples = list(arg_tuples)
-        futures = [self.client.submit(_run_task, fn, tuple(args), pure=False, retries=self.retries)
+        conditions = registered_conditions()
+        futures = [self.client.submit(_run_task, fn, tuple(args), conditions, pure=False, retries=self.retries)
                    for args in arg_tuples]
         index = {f.key: i for i, f in enumerate(futures)}
         with self.client.as_current():  # as_completed looks for a current client; this one is not the default

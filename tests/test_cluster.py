@@ -122,3 +122,18 @@ def test_a_scheduler_and_a_worker_from_the_dask_command_line(local_sweep, tmp_pa
             p.terminate()
         for p in procs:
             p.wait(timeout=30)
+
+
+def test_a_condition_registered_by_the_caller_reaches_the_cluster_workers(cluster):
+    """As for local workers (test_parallel): the caller's registrations travel with each task."""
+    from test_parallel import _registered_names, _TopOnly
+
+    from chutecli.model.free_surface import FREE_SURFACES, register
+
+    cond = register(_TopOnly())
+    try:
+        with DaskExecutor(cluster.scheduler_address) as ex:
+            seen = dict(ex.map_unordered(_registered_names, [()] * 3))
+    finally:
+        del FREE_SURFACES[cond.name]
+    assert len(seen) == 3 and all(cond.name in names for names in seen.values())

@@ -19,7 +19,8 @@ import pytest
 
 from chutecli.numerics import compiled
 from chutecli.output.sweep_files import CURVE_COLUMNS, JUMP_COLUMNS, write_rows_csv
-from chutecli.parallel import process_pool
+from chutecli.model.free_surface import FREE_SURFACES, FreeSurface, register
+from chutecli.parallel import executor, process_pool, registered_conditions
 
 needs_forkserver = pytest.mark.skipif(
     not (sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods()),
@@ -112,3 +113,42 @@ def test_csv_writer_with_no_rows_and_missing_keys(tmp_path):
     write_rows_csv(ours, rows, JUMP_COLUMNS)
     pd.DataFrame(rows, columns=JUMP_COLUMNS).to_csv(theirs, index=False, float_format="%.10g", lineterminator="\n")
     assert ours.read_bytes() == theirs.read_bytes()
+
+
+class _TopOnly(FreeSurface):
+    """A condition registered by a caller (its physics is never run here: only its registration is)."""
+
+    name = "test-only-registered-in-the-caller"
+
+    def top_residuals(self, nu, T, G, Sigma, prm):
+        raise NotImplementedError
+
+    def surface_values(self, T_top, prm):
+        raise NotImplementedError
+
+
+def _registered_names():
+    from chutecli.model.free_surface import FREE_SURFACES
+
+    return sorted(FREE_SURFACES)
+
+
+@pytest.fixture
+def caller_condition():
+    cond = register(_TopOnly())
+    yield cond
+    del FREE_SURFACES[cond.name]
+
+
+def test_a_condition_registered_by_the_caller_is_registered_in_the_workers(caller_condition):
+    """A case naming it would otherwise fail in every worker with an unknown model.free_surface."""
+    assert registered_conditions() == (caller_condition,)
+    with executor(2) as ex:
+        seen = dict(ex.map_unordered(_registered_names, [()] * 4))
+    assert len(seen) == 4 and all(caller_condition.name in names for names in seen.values())
+
+
+def test_a_condition_defined_in_main_is_named_in_a_warning(caller_condition, monkeypatch):
+    monkeypatch.setattr(_TopOnly, "__module__", "__main__")
+    with pytest.warns(RuntimeWarning, match="defined in __main__ and cannot reach worker processes"):
+        assert registered_conditions() == ()

@@ -241,6 +241,8 @@ class Asymptotic(FreeSurface):
 
 #: The registry, name → condition: the one list of valid ``model.free_surface`` values.
 FREE_SURFACES: dict[str, FreeSurface] = {cond.name: cond for cond in (ForceBalance(), Asymptotic())}
+#: The names of the conditions the package itself defines (the others were :func:`register`-ed).
+BUILTIN_FREE_SURFACES = frozenset(FREE_SURFACES)
 
 
 def register(cond: FreeSurface) -> FreeSurface:
