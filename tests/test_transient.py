@@ -345,3 +345,31 @@ def test_feed_dropped_while_a_dense_front_is_in_the_chute(traced16, law16):
     # the dense layer behind the front drains onto the loose piece: the chute ends loose again
     assert res.final_state()["branch"] == loose and res.steady_at_end()
     assert res.final_state()["m_T_star"] == pytest.approx(_holdup_on_branch(traced16, loose, 17.0), rel=2e-3)
+
+
+def test_a_run_in_short_compiled_calls_is_the_same_run(law16, monkeypatch):
+    """Between calls of at most CHUNK_STEPS steps Python sees Ctrl-C; the steps themselves are unchanged."""
+    settings = tr.Settings(length=300.0, duration=400.0, feed=((0.0, 10.0), (50.0, 19.0), (150.0, 12.0)),
+                           entry="loose", cells=150, output_interval=20.0)
+    whole = tr.simulate(law16, settings)
+    calls = []
+    advance = tr._advance
+
+    def counted(*a):
+        out = advance(*a)
+        calls.append((a[-2], out[4]))  # (cap, steps taken)
+        return out
+
+    monkeypatch.setattr(tr, "_advance", counted)
+    monkeypatch.setattr(tr, "CHUNK_STEPS", 10**9)
+    tr.simulate(law16, settings)
+    one_call_per_stop = len(calls)
+    calls.clear()
+    monkeypatch.setattr(tr, "CHUNK_STEPS", 3)
+    chunked = tr.simulate(law16, settings)
+    assert max(k for _, k in calls) == 3 and {c for c, _ in calls} == {3}
+    assert len(calls) > 2 * one_call_per_stop  # it did run in short calls
+    assert np.array_equal(whole.m, chunked.m) and np.array_equal(whole.seg, chunked.seg)
+    # the flux integrals are summed per call, so their sums group differently: equal to round-off
+    for k in whole.outflow:
+        np.testing.assert_allclose(chunked.outflow[k], whole.outflow[k], rtol=1e-13, atol=1e-13)

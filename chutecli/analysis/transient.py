@@ -449,6 +449,10 @@ def _relocate(M, Q, D, seg_piece, seg_stable, first, last, g, m):
     return best
 
 
+#: Time steps per compiled call at most (see :func:`run`: between calls Python sees Ctrl-C).
+CHUNK_STEPS = 2000
+
+
 @_jit
 def _advance(m, seg, t, t_end, dx, feed, g_in, m_in, M, Q, D, seg_piece, seg_stable, seg_speed, first, last, cfl,
              max_steps, fluxes):
@@ -781,15 +785,22 @@ def simulate(law: FluxLaw, settings: Settings, initial=None, progress=None, max_
     k_sample = 0
     for stop in stops:
         e = entries[max(tk for tk in entries if tk <= t + 1e-12 * (1 + t))]
-        status, t_new, a_in, a_out, k, bad = _advance(m, seg, t, stop, dx, e.mdot_star, e.seg, e.m_T_star,
-                                                      law.M, law.Q, law.D,
-                                                      law.seg_piece, law.seg_stable, law.seg_speed, law.first,
-                                                      law.last, CFL, max_steps - steps, work)
-        steps += k
-        acc_in += a_in
-        acc_out += a_out
-        total_in += a_in
-        total_out += a_out
+        while True:
+            # a compiled call cannot be interrupted: return to Python every CHUNK_STEPS steps so that
+            # Ctrl-C stops a run with many cells or long sample intervals at once
+            cap = min(CHUNK_STEPS, max_steps - steps)
+            status, t_new, a_in, a_out, k, bad = _advance(m, seg, t, stop, dx, e.mdot_star, e.seg, e.m_T_star,
+                                                          law.M, law.Q, law.D,
+                                                          law.seg_piece, law.seg_stable, law.seg_speed,
+                                                          law.first, law.last, CFL, cap, work)
+            steps += k
+            acc_in += a_in
+            acc_out += a_out
+            total_in += a_in
+            total_out += a_out
+            if status != 1 or steps >= max_steps:
+                break
+            t = t_new
         if status == 2:
             lo = min(law.M[law.first]), max(law.M[law.last])
             raise TransientError(f"at t = {t_new:.6g} the hold-up of the cell at x = {x[bad]:.6g} d, "
