@@ -115,7 +115,10 @@ class Grid:
     def cell_weight(self) -> np.ndarray:
         """h/h̄ per cell: scales the cell equations so that round-off in a very
         small cell (a grid clustered at the top) does not set a residual floor."""
-        return self.h / np.mean(self.h)
+        h = self.h
+        # h.sum() / h.size is np.mean's own arithmetic (pairwise sum, one division) without its
+        # dispatch, which costs more than the sum at the paper's N
+        return h / (h.sum() / h.size)
 
     def __hash__(self):
         return hash((self.Y.size, float(self.Y[1]), float(self.Y[-2])))
@@ -131,7 +134,18 @@ def split(x):
 
 
 def join(u, lnT, G, Sigma, z):
-    X = np.stack(np.broadcast_arrays(u, lnT, G, Sigma, z), axis=-1)
+    """The state vector (…, 5N) of the five fields (each (…, N), or broadcastable to it)."""
+    fields = (u, lnT, G, Sigma, z)
+    first = fields[0]
+    if (type(first) is np.ndarray and first.ndim == 1
+            and all(type(f) is np.ndarray and f.shape == first.shape for f in fields)):
+        # one real or complex state (every Newton start and interpolation): interleave directly;
+        # np.stack of broadcast arrays costs more than the copy at the paper's N
+        x = np.empty(5 * first.size, dtype=np.result_type(*fields))
+        for k, f in enumerate(fields):
+            x[k::NFIELDS] = f
+        return x
+    X = np.stack(np.broadcast_arrays(*fields), axis=-1)
     return X.reshape(X.shape[:-2] + (-1,))
 
 
@@ -251,6 +265,8 @@ def residual_and_jacobian(x, grid: Grid, prm: FlowParameters, smoothing: float =
     kernel = _kernel(x, prm, smoothing)
     if kernel is not None:
         return kernel.residual_and_jacobian(x, grid, prm)
+    if not depth_derivative and chain_rule_applies(x, prm, smoothing):
+        return residual(x, grid, prm, smoothing), chain_rule_jacobian(x, grid, prm), None
     jac = banded_jacobian(grid.n_points)
     seed = jac.seed
     if not depth_derivative:
@@ -263,6 +279,145 @@ def residual_and_jacobian(x, grid: Grid, prm: FlowParameters, smoothing: float =
     A[-1] = np.exp(np.log(float(prm.A)) + 1j * _DEPTH_STEP)
     R = residual(X, grid, prm.at_depth(A), smoothing)
     return R[0].real.copy(), jac.band(R[:-1]), R[-1].imag / _DEPTH_STEP
+
+
+def chain_rule_applies(x, prm, smoothing) -> bool:
+    """Whether :func:`chain_rule_jacobian` applies on the numpy path: one real state at a real scalar
+    depth with the exact locking kink (what the compiled box covers), and the kernels off for it."""
+    return (_kernel(x, prm, smoothing) is None and smoothing == 0.0 and type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64
+            and np.ndim(prm.A) == 0 and not np.iscomplexobj(prm.A))
+
+
+_STEP = 1e-30
+
+
+def chain_rule_jacobian(x, grid: Grid, prm: FlowParameters):
+    """∂F/∂x of :func:`residual` in LAPACK band storage (13, 5N), by the chain rule through the local
+    quantities, vectorised over nodes and cells (exact locking kink, one real state).
+
+    The same derivation, term for term, as the compiled kernel
+    (:func:`chutecli.numerics.compiled.box.box`, which documents it): the
+    derivatives of the model's pointwise functions (f2, f3, f5, f4 of ν_m, the
+    cell moments of the kink, the base rows (3.13), (3.5) and the free-surface
+    rows) come from one complex step through each of them, the chain rule
+    above them is written out.  Equal to the complex-step Jacobian of
+    :class:`BandedJacobian` to round-off (tests/test_jacobian_chain_rule.py),
+    at a fraction of its cost: that one pushes ten complex copies of the
+    whole residual through every transcendental function, which is what the
+    numpy Newton iteration spent most of its time on.
+    """
+    n = x.size
+    N = n // NFIELDS
+    u, lnT, G, Sigma, z = split(x)
+    A = prm.A
+    a2 = A * A
+    h = grid.h
+    w = grid.cell_weight
+    nu = eq.volume_fraction_from_logit(z, prm.nu0)
+    T = np.exp(lnT)
+    g0 = c.radial_distribution(nu, prm.nu0)
+    f1T = eq.pressure(nu, prm, g0) * T
+    nf = eq.friction(nu, prm)
+    stress = f1T + nf
+    nz = nu * (1.0 - nu / prm.nu0)
+    dnf = eq.friction_derivative(nu, prm, nf)
+    dg0 = c.radial_distribution_derivative(nu, prm.nu0, g0)
+    xl = eq.lock_margin_given_friction(Sigma, nf, prm)
+    xlz = -prm.friction_ratio * dnf * nz
+
+    ab = np.zeros((sum(BANDWIDTH) + 1, n))
+    up = BANDWIDTH[1]
+
+    def put(row_offset, col_offset, values):
+        # row 2 + 5i + row_offset, column 5(i + k) + col_offset, for every cell i and k = 0, 1
+        # (values (2, N − 1)); or, values (N,), column 5i + col_offset for every node i
+        for k, v in enumerate(values if values.ndim == 2 else (values,)):
+            start = NFIELDS * k + col_offset
+            ab[up + 2 + row_offset - NFIELDS * k - col_offset, start:start + NFIELDS * v.size:NFIELDS] = v
+
+    # equation of state at every node (row 2 + 5j, also for the top node)
+    put(0, LNT, f1T / stress)
+    put(0, SIGMA, -1.0 / Sigma)
+    put(0, LOGIT, (eq.pressure_derivative(nu, prm, g0, dg0) * T + dnf) * nz / stress)
+
+    # the cells; arrays (2, N − 1) hold the derivatives with respect to the cell's lower (k = 0)
+    # and upper (k = 1) node
+    num = 0.5 * (nu[:-1] + nu[1:])
+    Tm = np.exp(0.5 * (lnT[:-1] + lnT[1:]))
+    Gm = 0.5 * (G[:-1] + G[1:])
+    dlnT = (lnT[1:] - lnT[:-1]) / h
+    nc = num + 1j * _STEP
+    g0c = c.radial_distribution(nc, prm.nu0)
+    f2c = c.viscosity_function(nc, prm.eta, prm.nu0, prm.alpha, g0c)
+    f3c = c.conductivity_function(nc, prm.eta, prm.nu0, g0c)
+    f5c = c.dissipation_function(nc, prm.eta, prm.nu0, g0c)
+    f2, df2 = f2c.real, f2c.imag / _STEP
+    f3, df3 = f3c.real, f3c.imag / _STEP
+    df5 = f5c.imag / _STEP
+    # the cell moments of the kink, stepped in the lower node's margin (row 0) and the upper's (row 1)
+    x0, x1 = xl[:-1], xl[1:]
+    tc, t2c = eq.cell_positive_part_moments(np.stack([x0 + 1j * _STEP, x0 + 0j]),
+                                            np.stack([x1 + 0j, x1 + 1j * _STEP]))
+    tau, tau2 = tc[0].real, t2c[0].real
+    tau_x, tau2_x = tc.imag / _STEP, t2c.imag / _STEP
+    V = eq.velocity_gradient_from_shear(tau, num, Tm, prm, f2)
+    prod = -eq.scaled_energy_source_from_shear(tau2, num, Tm, prm, f2, 0.0)
+    Vt = eq.velocity_gradient_from_shear(1.0, num, Tm, prm, f2)
+    q = -eq.scaled_energy_source_from_shear(1.0, num, Tm, prm, f2, 0.0) / a2
+    dE_dnu = a2 * df5 + prod * df2 / f2
+    sign = np.array([[-1.0], [1.0]])
+    half_nz = 0.5 * np.stack([nz[:-1], nz[1:]])
+    xlz_k = np.stack([xlz[:-1], xlz[1:]])
+    wh = w / h
+    # Σ equation: Σ′ = −A ν
+    put(1, SIGMA, sign * (wh / A))
+    put(1, LOGIT, half_nz * w)
+    # u* equation (3.12)
+    put(2, U, sign * wh)
+    put(2, LNT, np.broadcast_to(0.25 * V * w, (2, N - 1)))
+    Vtw = Vt * w
+    put(2, SIGMA, -Vtw * tau_x)
+    put(2, LOGIT, (V * df2 / f2 * w) * half_nz - Vtw * tau_x * xlz_k)
+    # definition of the flux
+    put(3, LNT, sign * (f3 * wh / A))
+    put(3, FLUX, np.broadcast_to(-0.5 / A * w, (2, N - 1)))
+    dz = df3 * dlnT * half_nz
+    if prm.include_f4:
+        f4c = c.density_gradient_conductivity_function(nc, prm.eta, prm.nu0, g0c)
+        f4, df4 = f4c.real, f4c.imag / _STEP
+        dnu = (nu[1:] - nu[:-1]) / h
+        dz = dz + df4 * dnu * half_nz + sign * f4 * np.stack([nz[:-1], nz[1:]]) / h
+    put(3, LOGIT, dz * (w / A))
+    # energy equation (3.3) over T*^{3/2}
+    wa2 = w / a2
+    put(4, LNT, (-prod + sign * (1.5 * Gm / h)) * wa2)
+    put(4, FLUX, (sign / h + 0.75 * dlnT) * wa2)
+    qw = q * w
+    put(4, SIGMA, qw * tau2_x)
+    put(4, LOGIT, (-dE_dnu * wa2) * half_nz + qw * tau2_x * xlz_k)
+
+    # base rows 0, 1 (slip (3.13), energy (3.5)): complex steps of u, ln T, G, z of node 0 at once
+    cols = np.array([U, LNT, FLUX, LOGIT])
+    base = np.repeat(x[None, :NFIELDS].astype(complex), cols.size, axis=0)
+    base[np.arange(cols.size), cols] += 1j * _STEP
+    ub, lnTb, Gb, _, zb = base.T
+    nub, Tb = eq.volume_fraction_from_logit(zb, prm.nu0), np.exp(lnTb)
+    g0b = c.radial_distribution(nub, prm.nu0)
+    r_slip = ub - eq.slip_velocity(nub, Tb, prm, 0.0, g0b)
+    r_base = (Gb - eq.base_scaled_energy_flux(nub, Tb, ub, prm, g0b)) / a2
+    ab[up + 0 - cols, cols] = r_slip.imag / _STEP
+    ab[up + 1 - cols, cols] = r_base.imag / _STEP
+
+    # the two free-surface rows of any condition: complex steps of the top node's five unknowns
+    top = np.repeat(x[None, -NFIELDS:].astype(complex), NFIELDS, axis=0)
+    top[np.arange(NFIELDS), np.arange(NFIELDS)] += 1j * _STEP
+    _, lnTt, Gt, St, zt = top.T
+    r_flux, r_stress = free_surface.condition(prm).top_residuals(
+        eq.volume_fraction_from_logit(zt, prm.nu0), np.exp(lnTt), Gt, St, prm)
+    tcols = np.arange(n - NFIELDS, n)
+    ab[up + n - 2 - tcols, tcols] = np.broadcast_to(r_flux, (NFIELDS,)).imag / _STEP
+    ab[up + n - 1 - tcols, tcols] = np.broadcast_to(r_stress, (NFIELDS,)).imag / _STEP
+    return ab
 
 
 @lru_cache(maxsize=16)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -24,14 +25,16 @@ class NewtonOptions:
     lock_smoothing: float = 0.0
 
 
+@lru_cache(maxsize=32)
 def max_step(n_points: int) -> np.ndarray:
-    """Per-unknown limits on one Newton step.
+    """Per-unknown limits on one Newton step (read-only, built once per N).
 
     ln T* and z are logarithms: a step of more than a few units in one
     iteration is a jump of orders of magnitude and is shortened.
     """
-    lim = np.array([np.inf, 4.0, np.inf, np.inf, 3.0])
-    return np.tile(lim, n_points)
+    lim = np.tile(np.array([np.inf, 4.0, np.inf, np.inf, 3.0]), n_points)
+    lim.flags.writeable = False
+    return lim
 
 
 class DiscreteProblem:
@@ -43,12 +46,23 @@ class DiscreteProblem:
         self.options = options
         self.jacobian = disc.banded_jacobian(grid.n_points)
         self._max_step = max_step(grid.n_points)
+        self._last = None  # (x, F) of the last numpy residual
 
     def residual(self, x):
-        return disc.residual(x, self.grid, self.prm, self.options.lock_smoothing)
+        F = disc.residual(x, self.grid, self.prm, self.options.lock_smoothing)
+        if disc.chain_rule_applies(x, self.prm, self.options.lock_smoothing):
+            # Newton evaluates the residual at the step it accepts and then the Jacobian there: keep F
+            self._last = (x.copy(), F)
+        return F
 
     def evaluate(self, x):
         """(residual, banded Jacobian) at real x."""
+        last = self._last
+        if last is not None and last[0].shape == x.shape and np.array_equal(last[0], x) \
+                and disc.chain_rule_applies(x, self.prm, self.options.lock_smoothing):
+            # the residual at x is known (the line search's accepted trial), so only ∂F/∂x is
+            # computed: what residual_and_jacobian would return, without the second residual
+            return last[1], disc.chain_rule_jacobian(x, self.grid, self.prm)
         F, ab, _ = disc.residual_and_jacobian(x, self.grid, self.prm, self.options.lock_smoothing,
                                           depth_derivative=False)
         return F, ab
@@ -65,9 +79,9 @@ class DiscreteProblem:
             from .compiled import newton as compiled_newton
 
             result = compiled_newton.solve(x0, self.grid, self.prm, self.options.tol, self.options.maxiter,
-                                           self._max_step, NEWTON_DEFAULTS["min_damping"])
+                                           self._max_step, NEWTON_DEFAULTS["min_damping"], backend="compiled")
             if result is not None:
-                return replace(result, backend="compiled")
+                return result
             why = "the compiled loop handed back (iteration limit above its own, or a division by zero)"
         result = newton(
             x0,
@@ -87,18 +101,34 @@ class DiscreteProblem:
         surface = free_surface.condition(self.prm)
         if not surface.compiled:
             return f"the compiled kernels do not implement the free surface {surface.name!r}"
-        from .compiled import newton as compiled_newton
+        from .compiled import box
 
-        if not compiled_newton.supports(x0, self.prm, self.options.lock_smoothing):
+        # compiled.newton.supports() without looking the surface up again
+        if not box.supports(x0, self.prm, self.options.lock_smoothing):
             return "lock smoothing, a complex or batched state, or an array depth"
         return ""
 
 
 def state_from_profiles(prm: FlowParameters, u, lnT, G, z):
     """Assemble a state vector, with Σ consistent with the equation of state."""
+    if _real_profile(z) and _real_profile(lnT) and z.shape == lnT.shape and compiled.enabled():
+        from .compiled import box, physics
+
+        if box.supports(z, prm, 0.0):
+            # the same formula compiled: in numpy it is ~40 small array operations, as much time
+            # as a compiled Newton step at the paper's N
+            Sigma = np.empty(z.size)
+            box.node_normal_stress(z, lnT, physics.params(prm), Sigma)
+            return disc.join(u, lnT, G, Sigma, z)
     nu = eq.volume_fraction_from_logit(z, prm.nu0)
     Sigma = eq.normal_stress(nu, np.exp(lnT), prm)
     return disc.join(u, lnT, G, Sigma, z)
+
+
+def _real_profile(a) -> bool:
+    # what the kernel is compiled for (another layout or a read-only array would be another signature)
+    return (type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64 and a.flags.c_contiguous
+            and a.flags.writeable)
 
 
 def guess_from_shot(shot: shooting.ShotProfile, grid: disc.Grid, prm: FlowParameters):

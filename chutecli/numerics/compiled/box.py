@@ -212,6 +212,16 @@ def box(x, h, w, P, jac, F, ab, Fp):
         Fp[5 * N - 1] = 0.0
 
 
+@jit
+def node_normal_stress(z, lnT, P, Sigma):
+    """Σ = f1(ν) T* + N_f*(ν) at nodes from z and ln T* (the left side of (3.11)), into ``Sigma``:
+    what :func:`chutecli.numerics.steady.state_from_profiles` needs for every state it builds."""
+    for j in range(z.size):
+        n_ = eq.volume_fraction_from_logit(z[j], P.nu0)
+        g0 = c.radial_distribution(n_, P.nu0)
+        Sigma[j] = eq.normal_stress(n_, math.exp(lnT[j]), P, g0)
+
+
 _REAL_SCALARS = (float, int, np.floating, np.integer)
 
 
