@@ -148,8 +148,11 @@ class Chutecli:
         self.prm, self.x0, self.g81 = prm, x0, disc.Grid.uniform(81)
 
     def plain(self, n, tol=1e-10):
-        x, g = (self.x0, self.g81) if n == 81 else (interpolate_state(self.x0, self.g81, disc.Grid.uniform(n),
-                                                                       self.prm), disc.Grid.uniform(n))
+        if n == 81:
+            x, g = self.x0, self.g81
+        else:
+            g = disc.Grid.uniform(n)
+            x = interpolate_state(self.x0, self.g81, g, self.prm)
         r = DiscreteProblem(self.prm, g, NewtonOptions(tol=tol)).solve(x)
         if not r.converged:
             return None

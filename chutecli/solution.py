@@ -57,6 +57,12 @@ def classify_regime(locked_fraction, frictional_share):
 PRESENTERS: dict = {}
 
 
+def _trapezium(y, Y):
+    """∫ y dY by the trapezium rule on 1-D arrays: np.trapezoid's arithmetic, term for term (the same
+    bits), without its generic set-up, which costs more than the sum at the paper's N."""
+    return ((Y[1:] - Y[:-1]) * (y[1:] + y[:-1]) / 2.0).sum()
+
+
 def _presenter(kind: str):
     try:
         return PRESENTERS[kind]
@@ -158,7 +164,7 @@ class Solution:
         if self.richardson is not None:
             return self.richardson["holdup"]
         tail = self.surface.tail_holdup(self.nu[-1], self.T_star[-1], self.parameters)
-        return float(self.H_over_d * np.trapezoid(self.nu, self.Y) + tail)
+        return float(self.H_over_d * _trapezium(self.nu, self.Y) + tail)
 
     @property
     def flow_rate(self) -> float:
@@ -168,7 +174,7 @@ class Solution:
             return self.richardson["flow_rate"]
         prm = self.parameters
         tail = self.surface.tail_flow_rate(self.nu[-1], self.T_star[-1], self.u_star[-1], prm)
-        return float(self.H_over_d**1.5 * np.sqrt(prm.sin_theta) * np.trapezoid(self.nu * self.u_star, self.Y) + tail)
+        return float(self.H_over_d**1.5 * np.sqrt(prm.sin_theta) * _trapezium(self.nu * self.u_star, self.Y) + tail)
 
     @property
     def slip_velocity(self) -> float:
@@ -180,7 +186,7 @@ class Solution:
     @property
     def nu_mean(self) -> float:
         """Depth-averaged volume fraction ∫₀¹ ν dY."""
-        return float(np.trapezoid(self.nu, self.Y))
+        return float(_trapezium(self.nu, self.Y))
 
     @property
     def nu_top(self) -> float:
@@ -245,7 +251,7 @@ class Solution:
     @property
     def frictional_share(self) -> float:
         """∫ N_f* dY / ∫ Σ dY: share of the normal stress carried by friction."""
-        return float(np.trapezoid(self.frictional_normal_stress, self.Y) / np.trapezoid(self.Sigma_star, self.Y))
+        return float(_trapezium(self.frictional_normal_stress, self.Y) / _trapezium(self.Sigma_star, self.Y))
 
     @property
     def regime(self) -> str:

@@ -139,14 +139,15 @@ def supports(x0, prm, smoothing) -> bool:
 MAX_ITERATIONS = 100_000
 
 
-def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
+def solve(x0, grid, prm, tol, maxiter, max_step, min_damping, backend=""):
     """:func:`chutecli.numerics.newton.newton` on the box equations, compiled.
 
     Returns a :class:`~chutecli.numerics.newton.NewtonResult` with the same
     fields and messages, or None — the caller then runs the Python loop —
     when ``maxiter`` exceeds :data:`MAX_ITERATIONS` or the kernel met a
     complex division by zero (a state at the edge of the physical range;
-    numba raises there where numpy gives inf/nan).
+    numba raises there where numpy gives inf/nan).  ``backend`` goes into
+    the result as it is (the caller's label for this loop).
     """
     from ..newton import NewtonResult
     from . import box as box_module
@@ -158,6 +159,8 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     if int(maxiter) > MAX_ITERATIONS:
         return None
     limits = np.full(n, np.inf) if max_step is None else np.ascontiguousarray(max_step, dtype=float)
+    if not limits.flags.writeable:
+        limits = limits.copy()  # numba types a read-only array apart (another compiled signature)
     if limits.shape != (n,):
         raise ValueError(f"max_step has shape {limits.shape}; the state has {n} unknowns")
     x = np.empty(n)
@@ -180,4 +183,4 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping):
     if outcome == START_NOT_FINITE:
         x = np.array(x0, dtype=float)
     return NewtonResult(x, outcome == CONVERGED, norm, int(iterations), message,
-                        [float(v) for v in history[:n_hist]])
+                        history[:n_hist].tolist(), backend)
