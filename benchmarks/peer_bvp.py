@@ -36,8 +36,9 @@ grid points, then the loosest tolerance, that meets it is timed (chosen, like
 solve_bvp's tol, with the truth in hand).
 
 Three forms of every ratio (> 1: chutecli faster), per flow and as the median:
-- *method*: chutecli on the numpy path (``CHUTECLI_KERNELS=numpy``, complex-step
-  Jacobians) against numpy code (solve_bvp, Picard);
+- *method*: chutecli on the numpy path (``CHUTECLI_KERNELS=numpy``: numpy residual,
+  the banded Jacobian by the chain rule with complex steps through the pointwise
+  physics, LAPACK's banded LU) against numpy code (solve_bvp, Picard);
 - *as shipped*: chutecli with its compiled kernels;
 - *equal true accuracy*: each solver at the cheapest setting within the target
   of the truth (1e-3, 1e-6; for Picard: its own N = 81 fixed point's error).
