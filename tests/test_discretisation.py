@@ -62,3 +62,9 @@ def test_newton_converges_quadratically(rough_case, backend):
     late = h[1:][h[:-1] < 1e-2]
     prev = h[:-1][h[:-1] < 1e-2]
     assert np.all(late[:-1] <= 100.0 * prev[:-1] ** 2 + 1e-12)  # 1e-12: the round-off floor
+
+
+def test_uniform_grid_is_numpy_linspace():
+    # Grid.uniform builds the nodes without np.linspace's set-up: the same numbers, bit for bit
+    for n in (3, 4, 21, 81, 161, 321, 641, 1281, 2561, 10241):
+        np.testing.assert_array_equal(disc.Grid.uniform(n).Y, np.linspace(0.0, 1.0, n))

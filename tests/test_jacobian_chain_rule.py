@@ -55,13 +55,15 @@ def test_chain_rule_equals_complex_step(smooth_case, rough_case, which, theta, h
 
 def test_chain_rule_serves_only_what_it_covers(smooth_case):
     prm = smooth_case.flow_parameters()
-    x = np.ones(5 * 11)
+    n = disc.CHAIN_RULE_MIN_POINTS
+    x = np.ones(5 * n)
     was = numpy_path()
     try:
         assert disc.chain_rule_applies(x, prm, 0.0)
+        assert not disc.chain_rule_applies(np.ones(5 * (n - 1)), prm, 0.0)  # small N: the complex step is cheaper
         assert not disc.chain_rule_applies(x, prm, 1e-3)  # a rounded kink: evaluated at the midpoint
         assert not disc.chain_rule_applies(x + 0j, prm, 0.0)
-        assert not disc.chain_rule_applies(np.ones((2, 55)), prm, 0.0)
+        assert not disc.chain_rule_applies(np.ones((2, 5 * n)), prm, 0.0)
         assert not disc.chain_rule_applies(x, prm.at_depth(np.array([10.0, 11.0])), 0.0)
     finally:
         compiled.set_enabled(was)

@@ -79,7 +79,13 @@ class Grid:
     def uniform(cls, n_points: int) -> "Grid":
         if n_points < 3:
             raise ValueError(f"a grid needs at least 3 points, got {n_points}")
-        return cls(np.linspace(0.0, 1.0, int(n_points)))
+        n = int(n_points)
+        # np.linspace(0, 1, n)'s own arithmetic (k · (1/(n − 1)), the last node set to 1), the same
+        # bits without its generic set-up, which costs more than a compiled Newton step at small N
+        Y = np.arange(n, dtype=float)
+        Y *= 1.0 / (n - 1)
+        Y[-1] = 1.0
+        return cls(Y)
 
     @classmethod
     def top_clustered(cls, n_uniform: int, h_top: float, ratio: float = 1.15) -> "Grid":
@@ -281,10 +287,18 @@ def residual_and_jacobian(x, grid: Grid, prm: FlowParameters, smoothing: float =
     return R[0].real.copy(), jac.band(R[:-1]), R[-1].imag / _DEPTH_STEP
 
 
+#: Below this many grid points the numpy path keeps the complex-step Jacobian: both are then
+#: dominated by the count of numpy calls, and the chain rule makes more of them (measured side by
+#: side at load ~11: 1.3× slower at N = 11, 1.2× at 21, even at 41, 1.25× faster at 81).
+CHAIN_RULE_MIN_POINTS = 41
+
+
 def chain_rule_applies(x, prm, smoothing) -> bool:
     """Whether :func:`chain_rule_jacobian` applies on the numpy path: one real state at a real scalar
-    depth with the exact locking kink (what the compiled box covers), and the kernels off for it."""
-    return (_kernel(x, prm, smoothing) is None and smoothing == 0.0 and type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64
+    depth with the exact locking kink (what the compiled box covers), the kernels off for it, and
+    at least :data:`CHAIN_RULE_MIN_POINTS` nodes (where it is the cheaper of the two)."""
+    return (_kernel(x, prm, smoothing) is None and smoothing == 0.0 and type(x) is np.ndarray
+            and x.ndim == 1 and x.dtype == np.float64 and x.size >= NFIELDS * CHAIN_RULE_MIN_POINTS
             and np.ndim(prm.A) == 0 and not np.iscomplexobj(prm.A))
 
 
