@@ -139,3 +139,32 @@ def test_map_in_the_wall_restitution_at_fixed_inclination():
     assert (res.map["theta_deg"] == 18.0).all()
     matched = res.check["relative_difference"].dropna()
     assert len(matched) >= 4 and matched.max() < 1e-6
+
+
+@pytest.mark.parametrize("surface, name", [("force-balance", "flow_rate"), ("force-balance", "holdup"),
+                                           ("asymptotic", "flow_rate"), ("asymptotic", "holdup")])
+def test_functional_gradient_equals_the_row_by_row_complex_step(surface, name):
+    """The O(N) ∂m/∂x of the map's ṁ*/m_T* extrema against the complex step of the whole functional in every
+    unknown separately (an independent evaluation through ChuteFamily.functionals), at a solved state; the
+    asymptotic surface has a tail that depends on the top node's ν, T and u."""
+    from chutecli.analysis import regime_map as rm
+
+    from chutecli.numerics import discretisation as disc
+
+    case = load_case(SMOOTH).replace(**{"model.free_surface": surface})
+    setup = rm.MapSetup(case, "theta", (15.0, 16.0), (2.0, 30.0), 41)
+    grid = setup.grid()
+    chute = setup.chute(grid)
+    Y = grid.Y  # a smooth layer, dense at the base, loose and hot at the top (any state tests a gradient)
+    x, p = disc.join(3.0 * Y**0.7 + 0.5, -2.0 + 1.5 * Y, 1.0 - Y, 0.3 * (1.0 - Y), 2.0 - 3.0 * Y**2), np.log(12.0)
+    m, m_x, m_p, _ = chute.functional_gradient(name, x, p, 15.5)
+    fam = chute.family(15.5)
+    n, h = x.size, 1e-30
+    X = np.tile(x.astype(complex), (n, 1))
+    X[np.arange(n), np.arange(n)] += 1j * h
+    ref = np.imag(fam.functionals(X, p)[name]) / h
+    assert m == pytest.approx(float(np.real(fam.functionals(x, p)[name])), rel=1e-15)
+    assert np.max(np.abs(m_x - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert np.count_nonzero(ref) >= x.size // 5  # z of every node enters (and u for ṁ*)
+    if surface == "asymptotic":
+        assert ref[-4] != 0.0  # ln T at the top (the tail's thickness)

@@ -22,6 +22,8 @@ import math
 import numpy as np
 
 from ..model.parameters import FlowParameters
+from ..model import equations as eq
+from ..model import free_surface
 from . import discretisation as disc
 from .family import ChuteFamily
 from .folds import BorderedBand
@@ -107,19 +109,62 @@ class ChuteTwoParameters:
         return float(np.real(self.family(q).functionals(x, p)[name]))
 
     def functional_gradient(self, name, x, p, q, step=1e-30):
-        """(m, m_x, m_p, m_q): complex steps in x (all at once, one row each) and p; a difference in q."""
+        """(m, m_x, m_p, m_q) of m = m_T* or ṁ* (docs/model.md §6); m_x in O(N).
+
+        m is a trapezoid sum of pointwise integrands plus a tail that depends
+        only on the top point, so ∂m/∂x is the trapezoid weight times the
+        integrand's pointwise derivative (a complex step in each field, all
+        points at once) plus the tail's derivative at the top point.  Forming
+        it by complex steps of the whole functional, one row per unknown, cost
+        O(N²) and dominated the map.  m itself and m_p (a complex step in p)
+        come from :meth:`ChuteFamily.functionals`; m_q is a difference in q.
+        tests/test_folds.py checks m_x against the row-by-row complex step.
+        """
         fam = self.family(q)
-        n = x.size
-        X = np.empty((n + 1, n), dtype=complex)
-        X[:] = x
-        X[np.arange(n), np.arange(n)] += 1j * step
-        vals = fam.functionals(X, p)[name]
-        m_x = np.imag(vals[:n]) / step
-        m = float(np.real(vals[n]))
+        m = float(np.real(fam.functionals(x, p)[name]))
         m_p = float(np.imag(fam.functionals(x.astype(complex), p + 1j * step)[name])) / step
+        m_x = self._functional_x(fam, name, x, p, step)
         h = self._h(q)
         m_q = (self.functional(name, x, p, q + h) - self.functional(name, x, p, q - h)) / (2.0 * h)
         return m, m_x, m_p, m_q
+
+    @staticmethod
+    def _functional_x(fam: ChuteFamily, name, x, p, step=1e-30):
+        """∂m/∂x for m = ``holdup`` or ``flow_rate`` (the integrands of :meth:`ChuteFamily.functionals`)."""
+        u, lnT, _, _, z = disc.split(x)
+        nu0 = fam.prm.nu0
+        Y = fam.grid.Y
+        w = np.zeros(Y.size)  # trapezoid weights: Σ w_i f_i = np.trapezoid(f, Y)
+        dY = np.diff(Y)
+        w[:-1] += 0.5 * dY
+        w[1:] += 0.5 * dY
+        nu = eq.volume_fraction_from_logit(z, nu0)
+        dnu = np.imag(eq.volume_fraction_from_logit(z + 1j * step, nu0)) / step
+        A = float(np.exp(p))
+        prm = fam.parameters(p)
+        surface = free_surface.condition(prm)
+        g = np.zeros((Y.size, disc.NFIELDS))
+        nu_t, lnT_t, u_t = nu[-1], lnT[-1], u[-1]
+        dnu_t = dnu[-1]
+        if name == "holdup":
+            g[:, 4] = A * w * dnu
+
+            def tail(a, b, c):
+                return surface.tail_holdup(a, np.exp(b), prm)
+        elif name == "flow_rate":
+            c0 = A**1.5 * np.sqrt(fam.prm.sin_theta)
+            g[:, 0] = c0 * w * nu
+            g[:, 4] = c0 * w * u * dnu
+
+            def tail(a, b, c):
+                return surface.tail_flow_rate(a, np.exp(b), c, prm)
+        else:
+            raise ValueError(f"no gradient for the functional {name!r}")
+        # the tail: complex steps in ν, ln T and u of the top point (ν through z)
+        g[-1, 4] += float(np.imag(tail(nu_t + 1j * step, lnT_t, u_t))) / step * dnu_t
+        g[-1, 1] += float(np.imag(tail(nu_t, lnT_t + 1j * step, u_t))) / step
+        g[-1, 0] += float(np.imag(tail(nu_t, lnT_t, u_t + 1j * step))) / step
+        return g.reshape(-1)
 
     def values(self, x, p, q):
         f = self.family(q).functionals(x, p)
