@@ -38,7 +38,7 @@ KINDS = ("mdot_max", "mdot_min", "H_over_d_turn", "m_T_turn")
 #: Which functional each kind of fold is an extremum of (p = ln H/d for a turning point).
 FUNCTIONAL = {"mdot_max": "flow_rate", "mdot_min": "flow_rate", "H_over_d_turn": "parameter",
               "m_T_turn": "holdup"}
-MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.2, "max_steps": 400, "event_tol": 1e-10}
+MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.3, "max_steps": 400, "event_tol": 1e-10, "target_iterations": 4}
 #: A fold of a sweep lies on a traced locus when the locus's crossing of its θ has the same state to this
 #: (:func:`chutecli.tracing.state_distance`; the sweep locates its folds to ~1e-9).
 SAME_FOLD = 1e-5

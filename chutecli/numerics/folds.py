@@ -36,10 +36,17 @@ Two kinds of fold are put in this form by the caller:
 
 Jacobians are "band plus borders" (:class:`BorderedBand`): a banded block
 (LAPACK storage, the chute's box scheme) with k dense rows and columns.  The
-augmented systems add borders to it; they are solved by a sparse LU of the
-assembled matrix, whose pattern is the band plus the borders, because the
-band itself is singular at the solution and block elimination through it
-would lose accuracy there.
+augmented systems add borders to it.  They are solved by block elimination
+through the band's LU (LAPACK dgbtrf, shared by every matrix with the same
+band) followed by iterative refinement with the exact bordered product: the
+band is singular at the fold, so block elimination alone loses accuracy
+there in proportion to the band's condition number, but while the bordered
+matrix is well conditioned each refinement step multiplies the error by
+about eps·cond(band) (Govaerts & Pryce, BIT 30, 1990: block elimination
+with one refinement is accurate).  When the refinement does not converge
+(the band singular to round-off, or exactly) the assembled matrix is
+factored by a sparse LU instead, the method of the first version (about
+twenty times slower on the chute).
 """
 
 from __future__ import annotations
@@ -75,8 +82,10 @@ class BorderedBand:
     """The matrix [[A, C], [R, D]]: A banded (n×n, LAPACK band storage ``ab``),
     C (n×k), R (k×n), D (k×k) dense."""
 
-    def __init__(self, ab, lower, upper, cols=None, rows=None, corner=None):
+    def __init__(self, ab, lower, upper, cols=None, rows=None, corner=None, _band_lu=None):
         self.ab = np.asarray(ab, dtype=float)
+        # the band's LU, computed once and shared with every matrix extend() makes from this one
+        self._band_lu = [None] if _band_lu is None else _band_lu
         self.lower, self.upper = int(lower), int(upper)
         self.n_band = self.ab.shape[1]
         n = self.n_band
@@ -102,7 +111,7 @@ class BorderedBand:
         corner = np.asarray(corner, dtype=float).reshape(j, j)
         D = np.block([[self.corner, cols[n:]], [rows[:, n:], corner]])
         return BorderedBand(self.ab, self.lower, self.upper, np.hstack([self.cols, cols[:n]]),
-                            np.vstack([self.rows, rows[:, :n]]), D)
+                            np.vstack([self.rows, rows[:, :n]]), D, _band_lu=self._band_lu)
 
     def matvec(self, z):
         n = self.n_band
@@ -131,7 +140,19 @@ class BorderedBand:
         return M
 
     def factor(self):
-        return _SparseLU(self)
+        """A solver of this matrix and its transpose: block elimination with refinement, or a sparse LU."""
+        return _BlockLU(self)
+
+    def band_lu(self):
+        """(lu, piv) of the band by LAPACK dgbtrf, or None when it has an exactly zero pivot."""
+        if self._band_lu[0] is None:
+            from scipy.linalg.lapack import dgbtrf
+
+            work = np.zeros((2 * self.lower + self.upper + 1, self.n_band), order="F")
+            work[self.lower:] = self.ab
+            lu, piv, info = dgbtrf(work, self.lower, self.upper, overwrite_ab=1)
+            self._band_lu[0] = (lu, piv) if info == 0 else False
+        return self._band_lu[0] or None
 
 
 def _band_entries(ab, lower, upper):
@@ -160,6 +181,158 @@ def _band_rmatvec(ab, lower, upper, x):
         else:
             y[: n + off] += ab[k, : n + off] * x[-off:]
     return y
+
+
+#: Block elimination's refinement stops when the componentwise backward error max_i |r_i| / (|M||z| + |rhs|)_i
+#: is at round-off (LAPACK's dgerfs criterion: ≤ eps, or no longer halving) …
+REFINE_STEPS = 6
+#: … and the solution is accepted when it is then below this (a backward-stable LU gives ~1e-16; above,
+#: the sparse LU solves the system instead).
+REFINE_ACCEPT = 1e-13
+#: The backward error accepted for a Newton step of the corrector (its residual is what is converged).
+NEWTON_ACCEPT = 1e-9
+#: The backward error's denominator of a row is at least this times the largest (see _BlockLU._refined).
+BERR_FLOOR = 1e-8
+
+
+#: A band whose LU has pivots smaller than this relative to the largest is treated as singular and deflated.
+DEFLATE_PIVOT = 1e-7
+
+
+def _pivot_ratio(band, lower, upper):
+    d = np.abs(band[0][lower + upper])
+    return float(np.min(d) / np.max(d)) if np.max(d) > 0 else 0.0
+
+
+class _BlockLU:
+    """Solves with a :class:`BorderedBand` M = [[A, C], [R, D]] and Mᵀ by block elimination through the
+    band's LU, refined with the exact product until converged; a sparse LU when that fails (see the module
+    docstring).
+
+    At a fold the band A is singular to round-off (cond ~1e17 at a converged H/d turning point) and
+    refinement cannot converge.  Then the band is *deflated*: A' = A + σ e_j e_jᵀ, with j where the
+    product of A's approximate right and left null vectors (one inverse iteration each) is largest, is
+    regular, and M is solved as the bordered system with band A' and one more border,
+    [[A', C, −σ e_j], [R, D, 0], [e_jᵀ, 0, −1]] (x, y, t) = (f, g, 0), whose t = x_j restores A x.
+    """
+
+    def __init__(self, M: BorderedBand):
+        import scipy.linalg as sl
+
+        self.M = self.E = M
+        self.sparse = None
+        self.pad = 0
+        self.X = self.XT = self.S = None
+        band = M.band_lu()
+        if band is not None and _pivot_ratio(band, M.lower, M.upper) < DEFLATE_PIVOT:
+            self.E, self.pad = self._deflated(M, band), 1
+            band = self.E.band_lu()
+            if band is not None and _pivot_ratio(band, M.lower, M.upper) < DEFLATE_PIVOT:
+                band = None
+        self.band = band
+        if band is None:
+            return
+        E = self.E
+        if E.k:
+            with np.errstate(all="ignore"):
+                self.X = self._band_solve(E.cols)
+                S = E.corner - E.rows @ self.X
+            if not np.all(np.isfinite(S)):
+                self.band = None
+                return
+            self.S = sl.lu_factor(S, check_finite=False)
+
+    def _deflated(self, M, band):
+        from scipy.linalg.lapack import dgbtrs
+
+        n = M.n_band
+        lu, piv = band
+        r = np.random.default_rng(0).standard_normal(n)  # fixed: the same matrix always deflates alike
+        with np.errstate(all="ignore"):
+            v = dgbtrs(lu, M.lower, M.upper, r, piv)[0]
+            w = dgbtrs(lu, M.lower, M.upper, r, piv, trans=1)[0]
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
+            return M
+        j = int(np.argmax(np.abs(v / np.max(np.abs(v)) * w / np.max(np.abs(w)))))
+        sigma = float(np.max(np.abs(M.ab)))
+        ab = M.ab.copy()
+        ab[M.upper, j] += sigma  # A[j, j]
+        e = np.zeros(n)
+        e[j] = 1.0
+        k = M.k
+        cols = np.column_stack([M.cols, -sigma * e])
+        rows = np.vstack([M.rows, e])
+        corner = np.zeros((k + 1, k + 1))
+        corner[:k, :k] = M.corner
+        corner[k, k] = -1.0
+        return BorderedBand(ab, M.lower, M.upper, cols, rows, corner)
+
+    def _band_solve(self, rhs, trans=0):
+        from scipy.linalg.lapack import dgbtrs
+
+        lu, piv = self.band
+        x, info = dgbtrs(lu, self.E.lower, self.E.upper, rhs, piv, trans=trans)
+        return x
+
+    def _eliminate(self, rhs, transpose):
+        import scipy.linalg as sl
+
+        E, n = self.E, self.E.n_band
+        f, g = rhs[:n], rhs[n:]
+        if not E.k:
+            return self._band_solve(f, 1 if transpose else 0)
+        if not transpose:
+            u = self._band_solve(f)
+            y = sl.lu_solve(self.S, g - E.rows @ u, check_finite=False)
+            return np.concatenate([u - self.X @ y, y])
+        if self.XT is None:
+            self.XT = self._band_solve(np.ascontiguousarray(E.rows.T), 1)
+        u = self._band_solve(f, 1)
+        y = sl.lu_solve(self.S, g - E.cols.T @ u, trans=1, check_finite=False)
+        return np.concatenate([u - self.XT @ y, y])
+
+    def _refined(self, rhs, transpose, accept=None):
+        """Block elimination refined with the exact product; None when the backward error stays above
+        ``accept`` (default :data:`REFINE_ACCEPT`)."""
+        accept = REFINE_ACCEPT if accept is None else accept
+        E = self.E
+        if not hasattr(self, "_abs"):
+            self._abs = BorderedBand(np.abs(E.ab), E.lower, E.upper, np.abs(E.cols), np.abs(E.rows),
+                                     np.abs(E.corner))
+        product = E.rmatvec if transpose else E.matvec
+        size = self._abs.rmatvec if transpose else self._abs.matvec
+        eps = np.finfo(float).eps
+        best, last = None, np.inf
+        with np.errstate(all="ignore"):
+            z = self._eliminate(rhs, transpose)
+            for _ in range(REFINE_STEPS):
+                if not np.all(np.isfinite(z)):
+                    return None
+                r = rhs - product(z)
+                scale = size(np.abs(z)) + np.abs(rhs)
+                # rows whose scale is round-off next to the largest (measured: 1e-19 against 1) are judged
+                # against that floor, else their residual's last bits decide
+                scale = scale + BERR_FLOOR * np.max(scale)
+                berr = float(np.max(np.abs(r) / np.where(scale > 0, scale, 1.0)))
+                if berr < last:
+                    best = (berr, z)
+                if berr <= max(eps, accept if accept > REFINE_ACCEPT else 0.0) or berr > 0.5 * last:
+                    break
+                last = berr
+                z = z + self._eliminate(r, transpose)
+        return best[1] if best is not None and best[0] <= accept else None
+
+    def solve(self, rhs, transpose=False, accept=None):
+        """M⁻¹ rhs (or M⁻ᵀ rhs); ``accept`` a larger backward error to accept (a Newton step needs no more
+        than a few digits: the residual decides convergence)."""
+        rhs = np.asarray(rhs, dtype=float)
+        if self.sparse is None and self.band is not None:
+            z = self._refined(np.concatenate([rhs, np.zeros(self.pad)]) if self.pad else rhs, transpose, accept)
+            if z is not None:
+                return z[:rhs.size]
+        if self.sparse is None:
+            self.sparse = _SparseLU(self.M)
+        return self.sparse.solve(rhs, transpose)
 
 
 class _SparseLU:
@@ -369,7 +542,7 @@ class FoldContinuation:
             if it == opts["corrector_maxiter"]:
                 return None
             try:
-                dz = K.factor().solve(-np.concatenate([E, [arc]]))
+                dz = K.factor().solve(-np.concatenate([E, [arc]]), accept=NEWTON_ACCEPT)
             except np.linalg.LinAlgError:
                 return None
             if not np.all(np.isfinite(dz)):
