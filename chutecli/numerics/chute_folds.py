@@ -193,6 +193,10 @@ class DepthTurning:
         """(x, p) of a point."""
         return y, float(mu)
 
+    def linear_values(self, n):
+        """Values that are unknowns: index in (y, μ, q) (y of size n)."""
+        return {"p": n}
+
 
 class FunctionalExtremum:
     """An extremum of functional ``name`` (``flow_rate`` = ṁ*, ``holdup`` = m_T*) along the curve:
@@ -220,3 +224,7 @@ class FunctionalExtremum:
 
     def split(self, y, mu):
         return y[:-1], float(y[-1])
+
+    def linear_values(self, n):
+        """Values that are unknowns: index in (y, μ, q) (y of size n)."""
+        return {"p": n - 1}

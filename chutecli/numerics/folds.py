@@ -518,14 +518,26 @@ class FoldContinuation:
             b, c = _unit(fc.w), _unit(fc.v)
         raise np.linalg.LinAlgError("the fold did not converge at the starting parameter")
 
-    def correct(self, pt: FoldPoint, ds):
-        """Newton on (G, g, arclength) from the predictor; a new FoldPoint or None."""
+    def correct(self, pt: FoldPoint, ds, fix=None):
+        """Newton on (G, g, arclength) from the predictor; a new FoldPoint or None.
+
+        ``fix`` = (i, value): the last equation is z_i = value instead (the point of the locus where
+        unknown i — q, μ or a linear value of the problem — crosses ``value``); its arclength is the
+        step's projection on the tangent, as an arclength step would have measured it.
+        """
         opts = self.opts
         N = pt.y.size
         w = self._weights(pt.y, pt.mu, pt.q)
         z0 = np.concatenate([pt.y, [pt.mu, pt.q]])
+        tw = w * pt.tangent
+        if fix is not None:
+            i, value = fix
+            ds = (value - z0[i]) / pt.tangent[i]
+            row = np.zeros(N + 2)
+            row[i] = 1.0
+        else:
+            row = tw
         z = z0 + ds * pt.tangent
-        row = w * pt.tangent
         b, c = pt.b, pt.c
         K = fc = None
         for it in range(opts["corrector_maxiter"] + 1):
@@ -534,7 +546,7 @@ class FoldContinuation:
                     E, K, fc = self._system(z[:N], z[N], z[N + 1], b, c, row)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                 return None
-            arc = float(np.sum(row * (z - z0))) - ds
+            arc = float(z[fix[0]] - fix[1]) if fix is not None else float(np.sum(row * (z - z0))) - ds
             if not np.all(np.isfinite(E)):
                 return None
             if it > 0 and np.max(np.abs(E)) <= opts["tol"] and abs(arc) <= opts["tol"]:
@@ -555,6 +567,8 @@ class FoldContinuation:
         except np.linalg.LinAlgError:
             return None
         y, mu, q = z[:N], float(z[N]), float(z[N + 1])
+        if fix is not None:
+            ds = float(np.sum(tw * (z - z0)))
         return FoldPoint(y, mu, q, t, pt.s + ds, _unit(fc.w), _unit(fc.v), self._values(y, mu, q), it)
 
     def start(self, y, mu, q, b, c, direction=+1):
@@ -596,14 +610,17 @@ class FoldContinuation:
             if out:
                 name, lo, hi = out[0]
                 edge = hi if new.values[name] > hi else lo
-                end = self._root(pt, new, lambda p: p.values[name] - edge, 1e-12, ftol=1e-12 * (1 + abs(edge)))
+                end = self._crossing(pt, new, name, edge)
                 if end is not None:
                     end.kind = "boundary"
                     points.append(end)
                 reason = f"left the range of {name}"
                 break
             if pt.slope_q * new.slope_q < 0:
-                cusp = self._root(pt, new, lambda p: p.slope_q, opts["event_tol"])
+                # |dq/ds| ≤ 1e-2 event_tol puts the extremum within ~event_tol of arclength (|q''| ≥ 0.01 in
+                # the weighted norm at the chute's cusps): regula falsi stops there rather than shrinking its
+                # bracket to event_tol on both sides, which took twice the corrector solves
+                cusp = self._root(pt, new, lambda p: p.slope_q, opts["event_tol"], ftol=1e-2 * opts["event_tol"])
                 if cusp is not None:
                     cusp.kind = "cusp"
                     cusps.append(cusp)
@@ -620,6 +637,21 @@ class FoldContinuation:
             ds = adapted_step(ds, new.iterations, opts)
         points.sort(key=lambda p: p.s)
         return FoldTrace(points, cusps, reason)
+
+    def _crossing(self, left: FoldPoint, right: FoldPoint, name, edge):
+        """The point between two points of the locus where value ``name`` equals ``edge``: one Newton solve
+        with that value fixed when it is an unknown (q, μ, or the problem's ``linear_values``), else regula
+        falsi in arclength."""
+        N = left.y.size
+        index = {"q": N + 1, "mu": N}
+        if hasattr(self.problem, "linear_values"):
+            index.update({k: (i if i >= 0 else N + 2 + i) for k, i in self.problem.linear_values(N).items()})
+        i = index.get(name)
+        if i is not None and abs(left.tangent[i]) > 1e-8:
+            hit = self.correct(left, None, fix=(i, edge))
+            if hit is not None and left.s - 1e-12 <= hit.s <= right.s + 1e-9 * (1 + abs(right.s - left.s)):
+                return hit
+        return self._root(left, right, lambda p: p.values[name] - edge, 1e-12, ftol=1e-12 * (1 + abs(edge)))
 
     def _root(self, left: FoldPoint, right: FoldPoint, fn, tol, ftol=0.0):
         """Illinois secant in arclength for fn(point) = 0 between two points of the locus."""
