@@ -190,3 +190,29 @@ def test_bratu_fold_converges_to_the_continuum_value_at_second_order():
     order = np.log2(e[0] / e[1]), np.log2(e[1] / e[2])
     assert all(1.9 < o < 2.1 for o in order), order
     assert abs((4 * folds[79] - folds[39]) / 3 - exact) < 1e-6
+
+
+@pytest.mark.parametrize("shift", [0.0, 1.0])
+def test_block_elimination_solves_bordered_systems_whose_band_is_singular(shift):
+    """A = tridiag(−1, 2, −1) − (λ₁ − shift) I: singular to round-off for shift 0 (λ₁ = 2 − 2 cos(π/(n+1)) its
+    smallest eigenvalue), regular for shift 1.  Bordered by two dense rows and columns, the system is well
+    conditioned either way; block elimination (deflated when the band is singular) with refinement solves it
+    and its transpose as accurately as a dense LU, without the sparse fallback."""
+    from chutecli.numerics.folds import _BlockLU
+
+    n = 300
+    lam = 2.0 - 2.0 * np.cos(np.pi / (n + 1))
+    ab = np.zeros((3, n))
+    ab[0, 1:], ab[1], ab[2, :-1] = -1.0, 2.0 - lam + shift, -1.0
+    rng = np.random.default_rng(3)
+    M = BorderedBand(ab, 1, 1, rng.standard_normal((n, 2)), rng.standard_normal((2, n)), rng.standard_normal((2, 2)))
+    D = M.dense()
+    assert np.linalg.cond(D) < 1e8 and (shift or np.linalg.cond(D[:n, :n]) > 1e12)
+    F = _BlockLU(M)
+    assert F.pad == (0 if shift else 1)  # deflated only when singular
+    rhs = rng.standard_normal(n + 2)
+    for transpose in (False, True):
+        z = F.solve(rhs, transpose)
+        ref = np.linalg.solve(D.T if transpose else D, rhs)
+        assert np.max(np.abs(z - ref)) <= 1e-10 * np.max(np.abs(ref))
+    assert F.sparse is None

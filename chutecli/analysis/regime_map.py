@@ -174,8 +174,46 @@ def continue_locus(setup: MapSetup, start: FoldStart, index: int = 0) -> Locus:
         return "ν reached close packing ν0" if pt.values["nu_max"] > nu_limit else None
 
     points, cusps, ends = trace_both_ways(cont, y, mu, start.q, b, c, setup.bounds(), stop)
+    ends = tuple(why_collapsed(setup, problem, pt, why) for pt, why in zip((points[0], points[-1]), ends))
     locus = Locus(index, start, points, cusps, ends, point_kinds(start.kind, points), time.perf_counter() - t0)
     return locus
+
+
+#: The lock point is "at a node" when the smallest |Σ − N_f fr| at a node is below this fraction of the largest.
+AT_NODE = 1e-3
+
+
+def lock_at_node(problem, point):
+    """(node, |Σ − N_f fr| there relative to its largest, locked nodes) at a locus point: where the material
+    locks (docs/model.md §5) relative to the grid."""
+    from ..model import equations as eq
+    from ..numerics import discretisation as disc
+
+    x, p = problem.split(point.y, point.mu)
+    prm = problem.chute.family(point.q).parameters(p)
+    _, _, _, Sigma, z = disc.split(x)
+    margin = Sigma - eq.friction(eq.volume_fraction_from_logit(z, prm.nu0), prm) * prm.friction_ratio
+    i = int(np.argmin(np.abs(margin)))
+    return i, float(abs(margin[i]) / max(np.max(np.abs(margin)), 1e-300)), int(np.count_nonzero(margin > 0))
+
+
+def why_collapsed(setup: MapSetup, problem, point, why):
+    """The end reason, with the cause of a step collapse where it is found: with lock_smoothing = 0 the
+    residual is C¹ but not C² where the lock point crosses a grid node (the positive part of the lock margin
+    integrated over a cell), so the fold condition — a derivative of the Jacobian — has a kink there."""
+    if not why.startswith("step collapse"):
+        return why
+    label = "θ" if setup.parameter == "theta" else setup.parameter
+    where = f" at {label} = {point.q:.6g}, H/d = {point.values['H_over_d']:.6g}, ṁ* = {point.values['flow_rate']:.6g}"
+    if setup.case.numerics.lock_smoothing == 0.0:
+        node, rel, locked = lock_at_node(problem, point)
+        if rel < AT_NODE:
+            n = problem.chute.grid.n_points
+            return (f"{why}{where}: the lock point is at grid node {node} of {n} (|Σ − N_f fr| there {rel:.1e} "
+                    f"of its largest; {locked} nodes locked): with lock_smoothing = 0 the residual is only C¹ "
+                    "where the lock point crosses a node, so the fold condition has a kink there")
+        return f"{why}{where} (the lock point is not at a grid node: {rel:.1e}; cause not identified)"
+    return f"{why}{where}"
 
 
 def point_kinds(kind0, points):
