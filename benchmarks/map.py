@@ -11,8 +11,8 @@ K of the brute-force sweeps are timed and the total is extrapolated (their
 mean times the count), which says so in the output.  Times are wall-clock
 on this machine; the load average is printed with them: only the ratio,
 measured in one process, means anything on a shared machine.  CPU seconds
-(this process and its workers, which the executor reaps at the end of each
-call) are recorded beside the wall times.  The brute force gives the folds
+are recorded beside the wall times with ``--jobs 1`` (everything runs in this process; a pool's
+workers are not this process's children).  The brute force gives the folds
 at its inclinations only: no cusp, no locus between them.
 """
 
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import time
 from pathlib import Path
 
@@ -40,8 +39,9 @@ def main():
     args = ap.parse_args()
 
     def cpu():
-        return sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
-                   for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+        # the pool's workers are children of multiprocessing's fork server, not of this process: their CPU time
+        # is not visible here, so CPU seconds are only recorded with --jobs 1 (everything in this process)
+        return time.process_time() if args.jobs == 1 else float("nan")
 
     import chutecli
     from chutecli.workflows import map as regime_map

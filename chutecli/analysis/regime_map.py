@@ -263,7 +263,7 @@ def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None, near_p=None):
             left, right = (a, b) if a.s < b.s else (b, a)
             if left is not a:  # the −q half was walked the other way: correct from the point walked first
                 left = FoldPoint(left.y, left.mu, left.q, left.tangent, left.s, left.b, left.c, left.values)
-            hit = cont._root(left, right, lambda p: p.q - q, 1e-12, ftol=1e-13 * max(1.0, abs(q)))
+            hit = cont._crossing(left, right, "q", q)  # one Newton solve at fixed q
             if hit is not None:
                 out.append(hit)
     return out

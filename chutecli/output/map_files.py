@@ -28,8 +28,9 @@ COLUMN_NOTES = {
         "parameter_value": "its value (empty when the second parameter is theta)",
         "H_over_d": "depth of the fold state [particle diameters]",
         "m_T_star": "hold-up m_T/(rho_p d)", "mdot_star": "flow rate mdot/(rho_p d (g d)^0.5)",
-        "stable_states": "stable states for feeds next to this fold on its multi-valued side, counted at the "
-                         "sweeps the map ran (start and --check points); empty elsewhere",
+        "stable_states": "stable states for feeds next to this fold on its multi-valued side, counted by the "
+                         "starting sweep at the locus's starting fold (point = start); empty at every other point "
+                         "(not yet derived from the loci between sweeps)",
         "s": "arclength along the locus from its starting fold (weighted norm)",
         "point": "start (a fold of a sweep) | regular | cusp (an extremum of the second parameter along the "
                  "locus) | boundary (the locus leaves the parameter or H/d range)",
