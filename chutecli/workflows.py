@@ -1304,12 +1304,22 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         todo = qs + [q for q in checks if q not in qs]
         note(Step(f"map {case.name}: sweeping {len(todo)} values ({', '.join(label(q) for q in todo)})", 0,
                   len(todo)))
-        for k, (i, res) in enumerate(ex.map_unordered(rm.initial_sweep, [(setup, q) for q in todo]), start=1):
-            sweeps[todo[i]] = res
-            note(Step(f"map {case.name}: sweep at {label(todo[i])} done: {len(res[1])} folds", k, len(todo)))
+        # The sweeps are all submitted at once; the loci of the first start are submitted as soon as its sweep
+        # is in, behind the other sweeps (a worker would otherwise idle while the last sweep runs).
+        running = ex.map_unordered(rm.initial_sweep, [(setup, q) for q in todo])
+
+        def sweep_at(q):
+            while q not in sweeps:
+                i, res = next(running)
+                sweeps[todo[i]] = res
+                note(Step(f"map {case.name}: sweep at {label(todo[i])} done: {len(res[1])} folds", len(sweeps),
+                          len(todo)))
+            return sweeps[q]
+
         loci, skipped = [], []
         conts = {name: setup.continuation(name)[1] for name in ("parameter", "flow_rate", "holdup")}
         for q in qs:
+            sweep_at(q)
             pending = []
             for st in sweeps[q][1]:
                 on = next((L.index for L in loci if rm.lies_on(setup, L, st, conts[st.name])), None)
@@ -1334,6 +1344,8 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                     continue
                 L.index = len(loci)
                 loci.append(L)
+        for q in todo:
+            sweep_at(q)
 
     start_results = {q: sweeps[q][0] for q in sweeps}
     regions = []
