@@ -1364,7 +1364,9 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         check_rows += rm.check_rows(setup, loci, sweeps[q][1], q, conts)
     summary = [{"locus": L.index, "kind_at_start": L.start.kind, "start": L.start.q,
                 "start_H_over_d": float(np.exp(L.start.p)), "points": len(L.points), "cusps": len(L.cusps),
-                "end_low": L.ends[0], "end_high": L.ends[1], "seconds": L.seconds} for L in loci]
+                "end_low": rm.near_singular_point(L, L.ends[0], L.points[0], cusp_rows, parameter),
+                "end_high": rm.near_singular_point(L, L.ends[1], L.points[-1], cusp_rows, parameter),
+                "seconds": L.seconds} for L in loci]
 
     return MapResult(case=case, parameter=parameter, q_range=q_range, theta_deg_fixed=fixed, H_over_d_range=hd,
                      grid_points=n, map=_frame(rows, mf.MAP_COLUMNS), cusps=_frame(cusp_rows, mf.CUSP_COLUMNS),

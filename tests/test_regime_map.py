@@ -168,3 +168,21 @@ def test_functional_gradient_equals_the_row_by_row_complex_step(surface, name):
     assert np.count_nonzero(ref) >= x.size // 5  # z of every node enters (and u for ṁ*)
     if surface == "asymptotic":
         assert ref[-4] != 0.0  # ln T at the top (the tail's thickness)
+
+
+def test_a_step_collapse_next_to_a_singular_point_of_its_locus_says_so():
+    """The e_w map's ṁ* maximum that collapses at e_w = 0.91676 (rough 18°, N = 41) does so just past the
+    singular point its locus found at 0.916763 (as measured); a collapse elsewhere keeps its reason."""
+    from types import SimpleNamespace
+
+    from chutecli.analysis.regime_map import near_singular_point
+
+    why = "step collapse (…) at e_w = 0.91676 (the lock point is not at a grid node: 1.9e-02; cause not identified)"
+    rows = [{"locus": 2, "meaning": "singular point of the curves (…)", "parameter_value": 0.916763,
+             "theta_deg": 18.0, "H_over_d": 26.8154}]
+    end = SimpleNamespace(q=0.91676, values={"H_over_d": 26.6952})
+    said = near_singular_point(SimpleNamespace(index=2), why, end, rows, "e_w")
+    assert "just past the singular point" in said and "0.916763" in said and "not identified" not in said
+    assert near_singular_point(SimpleNamespace(index=3), why, end, rows, "e_w") == why  # another locus's
+    far = SimpleNamespace(q=0.90, values={"H_over_d": 26.6952})
+    assert near_singular_point(SimpleNamespace(index=2), why, far, rows, "e_w") == why

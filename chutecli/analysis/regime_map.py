@@ -289,6 +289,26 @@ def lies_on(setup: MapSetup, locus: Locus, start: FoldStart, cont=None) -> bool:
     return False
 
 
+#: A step collapse this close (relative, in the parameter and in H/d) to a singular point of its own locus
+#: is put down to it.
+NEAR_SINGULAR = (1e-3, 0.05)
+
+
+def near_singular_point(locus: Locus, why, point, cusp_rows, parameter):
+    """The end reason, with the singular point of the curves (cusps.csv) that a step collapse follows: there
+    the curve's Jacobian [F_x, F_p] is rank-deficient and so is the fold system's."""
+    if not why.startswith("step collapse") or "lock point is at grid node" in why:
+        return why
+    key = "theta_deg" if parameter == "theta" else "parameter_value"
+    for r in cusp_rows:
+        if r["locus"] == locus.index and r["meaning"].startswith("singular point") \
+                and abs(r[key] - point.q) <= NEAR_SINGULAR[0] * max(1.0, abs(point.q)) \
+                and abs(r["H_over_d"] / point.values["H_over_d"] - 1.0) <= NEAR_SINGULAR[1]:
+            return (f"{why.split(' (the lock point is not')[0]}: just past the singular point of the curves at "
+                    f"{r[key]:.6g} (H/d = {r['H_over_d']:.6g}, cusps.csv), where the fold system is singular")
+    return why
+
+
 # ---------------------------------------------------------------------------
 # Tables
 # ---------------------------------------------------------------------------
