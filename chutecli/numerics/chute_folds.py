@@ -87,12 +87,12 @@ class ChuteTwoParameters:
 
     def family(self, q) -> ChuteFamily:
         q = float(q)
-        fam = self._cache.get(q)
+        fam = self._cache.pop(q, None)
         if fam is None:
-            if len(self._cache) > 8:
-                self._cache.clear()
-            fam = self._cache[q] = ChuteFamily(parameters_at(self.prm, self.name, q, self.fr_dyn_cm2), self.grid,
-                                               self.smoothing)
+            fam = ChuteFamily(parameters_at(self.prm, self.name, q, self.fr_dyn_cm2), self.grid, self.smoothing)
+            if len(self._cache) >= 12:  # least recently used out: a point needs q and q ± h, a root several q
+                del self._cache[next(iter(self._cache))]
+        self._cache[q] = fam  # (re)inserted last: dicts keep insertion order
         return fam
 
     def _h(self, q):
