@@ -148,7 +148,6 @@ def test_functional_gradient_equals_the_row_by_row_complex_step(surface, name):
     unknown separately (an independent evaluation through ChuteFamily.functionals), at a solved state; the
     asymptotic surface has a tail that depends on the top node's ν, T and u."""
     from chutecli.analysis import regime_map as rm
-
     from chutecli.numerics import discretisation as disc
 
     case = load_case(SMOOTH).replace(**{"model.free_surface": surface})
@@ -157,7 +156,7 @@ def test_functional_gradient_equals_the_row_by_row_complex_step(surface, name):
     chute = setup.chute(grid)
     Y = grid.Y  # a smooth layer, dense at the base, loose and hot at the top (any state tests a gradient)
     x, p = disc.join(3.0 * Y**0.7 + 0.5, -2.0 + 1.5 * Y, 1.0 - Y, 0.3 * (1.0 - Y), 2.0 - 3.0 * Y**2), np.log(12.0)
-    m, m_x, m_p, _ = chute.functional_gradient(name, x, p, 15.5)
+    m, m_x, _, _ = chute.functional_gradient(name, x, p, 15.5)
     fam = chute.family(15.5)
     n, h = x.size, 1e-30
     X = np.tile(x.astype(complex), (n, 1))

@@ -21,9 +21,9 @@ import math
 
 import numpy as np
 
-from ..model.parameters import FlowParameters
 from ..model import equations as eq
 from ..model import free_surface
+from ..model.parameters import FlowParameters
 from . import discretisation as disc
 from .family import ChuteFamily
 from .folds import BorderedBand

@@ -271,8 +271,7 @@ class _BlockLU:
         from scipy.linalg.lapack import dgbtrs
 
         lu, piv = self.band
-        x, info = dgbtrs(lu, self.E.lower, self.E.upper, rhs, piv, trans=trans)
-        return x
+        return dgbtrs(lu, self.E.lower, self.E.upper, rhs, piv, trans=trans)[0]
 
     def _eliminate(self, rhs, transpose):
         import scipy.linalg as sl
