@@ -38,7 +38,7 @@ KINDS = ("mdot_max", "mdot_min", "H_over_d_turn", "m_T_turn")
 #: Which functional each kind of fold is an extremum of (p = ln H/d for a turning point).
 FUNCTIONAL = {"mdot_max": "flow_rate", "mdot_min": "flow_rate", "H_over_d_turn": "parameter",
               "m_T_turn": "holdup"}
-MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.2, "max_steps": 400, "event_tol": 1e-10}
+MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.3, "max_steps": 400, "event_tol": 1e-10, "target_iterations": 4}
 #: A fold of a sweep lies on a traced locus when the locus's crossing of its θ has the same state to this
 #: (:func:`chutecli.tracing.state_distance`; the sweep locates its folds to ~1e-9).
 SAME_FOLD = 1e-5
@@ -174,8 +174,46 @@ def continue_locus(setup: MapSetup, start: FoldStart, index: int = 0) -> Locus:
         return "ν reached close packing ν0" if pt.values["nu_max"] > nu_limit else None
 
     points, cusps, ends = trace_both_ways(cont, y, mu, start.q, b, c, setup.bounds(), stop)
+    ends = tuple(why_collapsed(setup, problem, pt, why) for pt, why in zip((points[0], points[-1]), ends))
     locus = Locus(index, start, points, cusps, ends, point_kinds(start.kind, points), time.perf_counter() - t0)
     return locus
+
+
+#: The lock point is "at a node" when the smallest |Σ − N_f fr| at a node is below this fraction of the largest.
+AT_NODE = 1e-3
+
+
+def lock_at_node(problem, point):
+    """(node, |Σ − N_f fr| there relative to its largest, locked nodes) at a locus point: where the material
+    locks (docs/model.md §5) relative to the grid."""
+    from ..model import equations as eq
+    from ..numerics import discretisation as disc
+
+    x, p = problem.split(point.y, point.mu)
+    prm = problem.chute.family(point.q).parameters(p)
+    _, _, _, Sigma, z = disc.split(x)
+    margin = Sigma - eq.friction(eq.volume_fraction_from_logit(z, prm.nu0), prm) * prm.friction_ratio
+    i = int(np.argmin(np.abs(margin)))
+    return i, float(abs(margin[i]) / max(np.max(np.abs(margin)), 1e-300)), int(np.count_nonzero(margin > 0))
+
+
+def why_collapsed(setup: MapSetup, problem, point, why):
+    """The end reason, with the cause of a step collapse where it is found: with lock_smoothing = 0 the
+    residual is C¹ but not C² where the lock point crosses a grid node (the positive part of the lock margin
+    integrated over a cell), so the fold condition — a derivative of the Jacobian — has a kink there."""
+    if not why.startswith("step collapse"):
+        return why
+    label = "θ" if setup.parameter == "theta" else setup.parameter
+    where = f" at {label} = {point.q:.6g}, H/d = {point.values['H_over_d']:.6g}, ṁ* = {point.values['flow_rate']:.6g}"
+    if setup.case.numerics.lock_smoothing == 0.0:
+        node, rel, locked = lock_at_node(problem, point)
+        if rel < AT_NODE:
+            n = problem.chute.grid.n_points
+            return (f"{why}{where}: the lock point is at grid node {node} of {n} (|Σ − N_f fr| there {rel:.1e} "
+                    f"of its largest; {locked} nodes locked): with lock_smoothing = 0 the residual is only C¹ "
+                    "where the lock point crosses a node, so the fold condition has a kink there")
+        return f"{why}{where} (the lock point is not at a grid node: {rel:.1e}; cause not identified)"
+    return f"{why}{where}"
 
 
 def point_kinds(kind0, points):
@@ -225,7 +263,7 @@ def locus_at(setup: MapSetup, locus: Locus, q: float, cont=None, near_p=None):
             left, right = (a, b) if a.s < b.s else (b, a)
             if left is not a:  # the −q half was walked the other way: correct from the point walked first
                 left = FoldPoint(left.y, left.mu, left.q, left.tangent, left.s, left.b, left.c, left.values)
-            hit = cont._root(left, right, lambda p: p.q - q, 1e-12, ftol=1e-13 * max(1.0, abs(q)))
+            hit = cont._crossing(left, right, "q", q)  # one Newton solve at fixed q
             if hit is not None:
                 out.append(hit)
     return out
@@ -249,6 +287,26 @@ def lies_on(setup: MapSetup, locus: Locus, start: FoldStart, cont=None) -> bool:
         if abs(p - start.p) < 1e-5 and state_distance(x, start.x) < SAME_FOLD:
             return True
     return False
+
+
+#: A step collapse this close (relative, in the parameter and in H/d) to a singular point of its own locus
+#: is put down to it.
+NEAR_SINGULAR = (1e-3, 0.05)
+
+
+def near_singular_point(locus: Locus, why, point, cusp_rows, parameter):
+    """The end reason, with the singular point of the curves (cusps.csv) that a step collapse follows: there
+    the curve's Jacobian [F_x, F_p] is rank-deficient and so is the fold system's."""
+    if not why.startswith("step collapse") or "lock point is at grid node" in why:
+        return why
+    key = "theta_deg" if parameter == "theta" else "parameter_value"
+    for r in cusp_rows:
+        if r["locus"] == locus.index and r["meaning"].startswith("singular point") \
+                and abs(r[key] - point.q) <= NEAR_SINGULAR[0] * max(1.0, abs(point.q)) \
+                and abs(r["H_over_d"] / point.values["H_over_d"] - 1.0) <= NEAR_SINGULAR[1]:
+            return (f"{why.split(' (the lock point is not')[0]}: just past the singular point of the curves at "
+                    f"{r[key]:.6g} (H/d = {r['H_over_d']:.6g}, cusps.csv), where the fold system is singular")
+    return why
 
 
 # ---------------------------------------------------------------------------
