@@ -48,6 +48,9 @@ class InclinationResult:
     curves: list  # dicts: per curve H/d span and why each end stopped
     seconds: float = 0.0
     grid_points: int = 0
+    #: What was Richardson-extrapolated (numerics.richardson; :mod:`chutecli.analysis.sweep_accuracy`),
+    #: None for the trace grid's own values.
+    accuracy: dict | None = None
 
 
 def _refine_crossing(cont, branch, target, index):
@@ -123,11 +126,14 @@ def analyse(trace: InclinationTrace, cont: Continuation | None = None, overshoot
 
 
 def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, overshoot=0.01, progress=None,
-                      seed_depths=SEED_DEPTHS, **trace_options):
+                      seed_depths=SEED_DEPTHS, richardson=None, **trace_options):
     """Trace and analyse one inclination (the unit of work of a sweep).
 
-    ``trace_options`` override :data:`TRACE_DEFAULTS` (e.g. a fixed step for
-    reproducible point positions).
+    ``richardson`` (default ``case.numerics.richardson``): every curve point,
+    fold, extremum and jump Richardson-extrapolated from the trace grid and the
+    one with every cell halved (:mod:`chutecli.analysis.sweep_accuracy`); False:
+    the trace grid's own values.  ``trace_options`` override
+    :data:`TRACE_DEFAULTS` (e.g. a fixed step for reproducible point positions).
     """
     import time
 
@@ -138,6 +144,10 @@ def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, ov
     family = ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing)
     cont = Continuation(family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance, **trace_options})
     result = analyse(trace, cont, overshoot, case.name)
+    if case.numerics.richardson if richardson is None else richardson:
+        from .sweep_accuracy import extrapolated_result
+
+        result = extrapolated_result(case, trace, result, overshoot, trace_options)
     result.seconds = time.perf_counter() - t0
     return result
 

@@ -269,8 +269,8 @@ class Continuation:
         tx, tp = lin.solve(rhs)
         return self._normalise(tx, tp, w, ref)
 
-    def correct(self, x0, p0, tx, tp, ds, w):
-        """Newton on the bordered system from the predictor.
+    def correct(self, x0, p0, tx, tp, ds, w, start=None):
+        """Newton on the bordered system from the predictor (or from ``start`` = (x, p), a better guess).
 
         Returns (x, p, iterations, lin) or None; ``lin`` is the factorised
         bordered matrix of the last iteration (its border is the old tangent),
@@ -278,7 +278,7 @@ class Continuation:
         quadratically convergent step before the end.
         """
         opts = self.opts
-        x, p = x0 + ds * tx, p0 + ds * tp
+        x, p = (x0 + ds * tx, p0 + ds * tp) if start is None else start
         lin = None
         for it in range(opts["corrector_maxiter"] + 1):
             with np.errstate(all="ignore"):

@@ -1,0 +1,391 @@
+"""Richardson-extrapolated curves, folds and jumps of one traced inclination (issue 15).
+
+A sweep traces each inclination on one grid of n points (the trace grid,
+:func:`chutecli.numerics.grids.trace_grid`).  The box scheme is second order
+on every member of that grid family, so a quantity q read on the curve of the
+n-point equations and on the curve of the (2n − 1)-point equations (every cell
+halved) extrapolates to q∞ ≈ q_f + (q_f − q_n)/3 (docs/model.md §7) — provided
+both values belong to *the same point* of the curve.  How a traced point is
+matched with a point of the finer curve:
+
+- a curve point is carried to the fine grid and re-converged at the same
+  ln(H/d) where the curve moves with the depth (|dp/ds| ≥ :data:`FIXED_DEPTH_SLOPE`),
+  and on the hyperplane through it normal to its tangent near an H/d turning
+  point (where a solve at fixed depth is ill-conditioned or has no solution);
+  then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth);
+- a fold or extremum (an event: dp/ds, dṁ*/ds or dm_T*/ds = 0) is located
+  again on the fine curve, and its H/d, m_T*, ṁ* extrapolated;
+- a jump is recomputed on the fine curve (the fold it starts from, the state
+  at the same ṁ* on the branch it lands on, and the one at the overshoot
+  feed for the front speed) and every one of its numbers extrapolated.
+
+The observed order log₂((q_c − q_n)/(q_n − q_f)), with q_c on the grid of
+(n + 1)/2 points, is checked at every event and jump and at every
+:data:`ORDER_CHECK_EVERY`-th curve point: outside :data:`ORDER_RANGE` the
+values are the fine grid's, not extrapolated, and the row says so
+(``extrapolated`` false).  The point's own locked fraction and regime are the
+n-point state's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.equations import volume_fraction_from_logit
+from ..numerics import discretisation as disc
+from .branches import crossing, multiplicity_intervals, split_branches
+from ..numerics.continuation import Continuation, illinois
+from ..numerics.family import ChuteFamily
+from ..numerics.grids import ORDER, trace_grid
+from ..tracing import TRACE_DEFAULTS
+
+#: A curve point is re-converged at fixed ln(H/d) where |dp/ds| of its unit tangent is at least this
+#: (the curve moves mostly with the depth there); nearer an H/d turning point, on the normal plane.
+FIXED_DEPTH_SLOPE = 0.3
+
+#: Observed orders accepted before an extrapolation is trusted (the box scheme's is 2).
+ORDER_RANGE = (1.5, 3.0)
+
+#: The order is checked on every this-many-th curve point (and on every event and jump).
+ORDER_CHECK_EVERY = 8
+
+#: Differences q_c − q_n and q_n − q_f smaller than this (relative to |q|) are round-off, too small to
+#: measure an order from; the order check passes on them.
+ORDER_NOISE = 1e-9
+
+#: A level g = target is located to |g − target| ≤ this × |target| (far below the 1e-4 aimed at).
+LEVEL_TOL = 1e-12
+
+#: The quantities extrapolated at a curve point (CSV column → value on a level).
+POINT_QUANTITIES = ("H_over_d", "m_T_star", "mdot_star", "u_slip_star", "nu_mean")
+
+
+def carry(v, old: disc.Grid, new: disc.Grid):
+    """A state or tangent carried to another grid, linear in each of the five fields."""
+    return disc.join(*(np.interp(new.Y, old.Y, f) for f in disc.split(v)))
+
+
+class Level:
+    """The family, corrector and grid of one member of the trace grid family."""
+
+    def __init__(self, case, prm, n_trace, n_points, trace_options=None):
+        self.n_points = int(n_points)
+        self.grid = trace_grid(case, self.n_points, (n_trace - 1) / (self.n_points - 1))
+        self.family = ChuteFamily(prm, self.grid, case.numerics.lock_smoothing)
+        self.cont = Continuation(self.family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance,
+                                                 **(trace_options or {})})
+
+    def quantities(self, x, p):
+        """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d)."""
+        f = self.family.functionals(x, p)
+        u, _, _, _, z = disc.split(x)
+        nu = volume_fraction_from_logit(z, self.family.prm.nu0)
+        return {"H_over_d": float(np.exp(p)), "m_T_star": float(f["holdup"]), "mdot_star": float(f["flow_rate"]),
+                "u_slip_star": float(u[0]), "nu_mean": float(np.trapezoid(nu, self.grid.Y))}
+
+    def carried(self, pt, grid, with_tangent=False, shift=None):
+        """The traced point ``pt`` (on ``grid``) re-converged on this level: (x, p, iterations), or None.
+
+        At fixed ln(H/d) where the curve moves with the depth, else on the hyperplane through the
+        carried point normal to its carried tangent.  ``with_tangent``: a continuation Point with
+        its tangent and slopes on this level (to locate an event from), instead.  ``shift`` = (δx, δp):
+        Newton starts from the carried point + shift (the previous point's difference between this
+        level and the trace grid, which changes little from one point to the next) rather than
+        from the carried point itself; the point solved for is the same.
+        """
+        x0 = carry(pt.x, grid, self.grid)
+        t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
+        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE
+        tx, tp = (np.zeros_like(x0), 1.0) if fixed_depth else t0
+        start = None if shift is None else (x0 + shift[0], pt.p + (0.0 if fixed_depth else shift[1]))
+        res = self.cont.correct(x0, pt.p, tx, tp, 0.0, self.family.weights(x0, pt.p), start)
+        if res is None:
+            return None
+        x, p, its, _ = res
+        if not with_tangent:
+            return x, p, its
+        return self.cont.point(x, p, *self.cont.tangent(x, p, t0), pt.s, its)
+
+    def located(self, pt, name, target=None, tol=1e-9):
+        """From ``pt`` (a Point of this level's curve), the nearby point where dg/ds = 0 (``target``
+        None: the extremum of functional g = ``name``, a fold if g = p) or where g = ``target``.
+
+        For a level, Newton's method in arclength first; else (and for an extremum) a sign change is
+        bracketed by steps ±h along the curve (h from 1e-3, ×4 up to 1 in arclength) and located
+        by the Illinois method in arclength, as the tracer locates its events.
+        """
+        def fn(q):
+            return q.slopes[name] if target is None else q.values[name] - target
+
+        f0 = fn(pt)
+        if f0 == 0.0:
+            return pt
+        ftol = 0.0 if target is None else LEVEL_TOL * abs(target)
+        if target is not None and pt.slopes[name] != 0.0:
+            # Newton in arclength along the curve: g is monotone on a branch
+            q = pt
+            for _ in range(12):
+                q = self.cont.step_from(q, -fn(q) / q.slopes[name])
+                if q is None or q.slopes[name] == 0.0:
+                    break
+                if abs(fn(q)) <= ftol:
+                    return q
+        h = 1e-3
+        while h <= 1.0:
+            for c in (h, -h):
+                q = self.cont.step_from(pt, c)
+                if q is None or fn(q) * f0 > 0:
+                    continue
+                left, right = (pt, q) if c > 0 else (q, pt)
+                f_left, f_right = fn(left), fn(right)
+                return illinois(lambda s: self.cont.step_from(left, s), fn, right.s - left.s, f_left, f_right,
+                                tol, ftol, best=right, retry_midpoint=True)
+            h *= 4.0
+        return None
+
+
+def observed_order(coarse, mid, fine):
+    """log₂((q_c − q_n)/(q_n − q_f)) on grids whose cells halve, or NaN when either difference is
+    round-off (:data:`ORDER_NOISE`) or they differ in sign."""
+    d1, d2 = coarse - mid, mid - fine
+    scale = ORDER_NOISE * max(abs(mid), 1e-300)
+    if abs(d1) <= scale or abs(d2) <= scale or d1 * d2 <= 0:
+        return float("nan")
+    return float(np.log2(d1 / d2))
+
+
+def order_ok(coarse: dict, mid: dict, fine: dict, names) -> tuple[bool, dict]:
+    """(all measurable orders of ``names`` in ORDER_RANGE, the orders); round-off-level differences pass,
+    a sign change of the differences above round-off fails."""
+    orders, ok = {}, True
+    for k in names:
+        d1, d2 = coarse[k] - mid[k], mid[k] - fine[k]
+        scale = 1e-7 * max(abs(mid[k]), 1e-300)  # below this both differences are too small to matter
+        o = observed_order(coarse[k], mid[k], fine[k])
+        orders[k] = o
+        if abs(d1) <= scale and abs(d2) <= scale:
+            continue
+        if not (ORDER_RANGE[0] <= o <= ORDER_RANGE[1]):
+            ok = False
+    return ok, orders
+
+
+def extrapolate(mid: dict, fine: dict, names=POINT_QUANTITIES) -> dict:
+    """q∞ = q_f + (q_f − q_n)/(2^p − 1) for every quantity (docs/model.md §7)."""
+    return {k: float(fine[k] + (fine[k] - mid[k]) / (2.0**ORDER - 1.0)) for k in names}
+
+
+def _key(curve, s):
+    return curve, round(float(s), 12)
+
+
+class _Extrapolator:
+    """The three levels of one trace and the extrapolated values of its points, events and jumps."""
+
+    def __init__(self, case, trace, trace_options=None):
+        n = trace.grid.n_points
+        self.trace = trace
+        self.base = Level(case, trace.prm, n, n, trace_options)
+        self.fine = Level(case, trace.prm, n, 2 * n - 1, trace_options)
+        self.coarse = Level(case, trace.prm, n, (n + 1) // 2, trace_options)
+        self.counts = {"points": 0, "points_extrapolated": 0, "events": 0, "events_extrapolated": 0,
+                       "jumps": 0, "jumps_extrapolated": 0}
+        self.reasons = []
+
+    def grid_points(self):
+        return [self.coarse.n_points, self.base.n_points, self.fine.n_points]
+
+    # --- curve points ------------------------------------------------------
+    def curve(self, k, curve):
+        """{key: (values, extrapolated)} for every point of one curve."""
+        grid = self.trace.grid
+        rows, shift = [], None
+        for i, pt in enumerate(curve.points):
+            mid = self.base.quantities(pt.x, pt.p)
+            r = self.fine.carried(pt, grid, shift=shift)
+            if r is None and shift is not None:
+                r = self.fine.carried(pt, grid)
+            if r is None:
+                rows.append((pt, mid, None, None))
+                shift = None
+                continue
+            shift = (r[0] - carry(pt.x, grid, self.fine.grid), r[1] - pt.p)
+            fine = self.fine.quantities(r[0], r[1])
+            check = None
+            if i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
+                c = self.coarse.carried(pt, grid)
+                check = False if c is None else order_ok(self.coarse.quantities(c[0], c[1]), mid, fine,
+                                                         ("m_T_star", "mdot_star"))[0]
+            rows.append((pt, mid, fine, check))
+        # a point between two order checks is trusted only if both pass
+        checks = [i for i, r in enumerate(rows) if r[3] is not None]
+        out = {}
+        for i, (pt, mid, fine, check) in enumerate(rows):
+            self.counts["points"] += 1
+            if fine is None:
+                out[_key(k, pt.s)] = (mid, False)
+                self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: no state on the {self.fine.n_points}-point "
+                                    f"grid close by (values of N = {self.base.n_points})")
+                continue
+            before = max((j for j in checks if j <= i), default=None)
+            after = min((j for j in checks if j >= i), default=None)
+            trusted = all(rows[j][3] for j in (before, after) if j is not None)
+            if trusted:
+                out[_key(k, pt.s)] = (extrapolate(mid, fine), True)
+                self.counts["points_extrapolated"] += 1
+            else:
+                out[_key(k, pt.s)] = (fine, False)
+                if check is False:
+                    self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: observed order outside "
+                                        f"{ORDER_RANGE} (values of N = {self.fine.n_points})")
+        return out
+
+    # --- events -----------------------------------------------------------
+    def _event_levels(self, pt, name):
+        """The event ``name`` near traced point ``pt`` located on the coarse and fine levels:
+        (coarse Point or None, fine Point or None)."""
+        out = []
+        for level in (self.coarse, self.fine):
+            q = level.carried(pt, self.trace.grid, with_tangent=True)
+            out.append(None if q is None else level.located(q, name))
+        return out
+
+    def event(self, k, ev):
+        """(values, extrapolated, (coarse, fine) located Points) of one located event of curve k."""
+        self.counts["events"] += 1
+        mid = self.base.quantities(ev.point.x, ev.point.p)
+        c, f = self._event_levels(ev.point, ev.name)
+        what = f"curve {k}: the {ev.name} {ev.kind} at H/d {mid['H_over_d']:.6g}"
+        if f is None:
+            self.reasons.append(f"{what} was not found on the {self.fine.n_points}-point grid "
+                                f"(values of N = {self.base.n_points})")
+            return mid, False, (c, f)
+        fine = self.fine.quantities(f.x, f.p)
+        if c is None or not order_ok(self.coarse.quantities(c.x, c.p), mid, fine, POINT_QUANTITIES[:3])[0]:
+            self.reasons.append(f"{what}: observed order outside {ORDER_RANGE} or no fold on the "
+                                f"{self.coarse.n_points}-point grid (values of N = {self.fine.n_points})")
+            return fine, False, (c, f)
+        self.counts["events_extrapolated"] += 1
+        return extrapolate(mid, fine), True, (c, f)
+
+    # --- jumps ------------------------------------------------------------
+    def jump(self, row, start, branches, overshoot):
+        """The jump ``row`` (analysed on N points) recomputed on each level and extrapolated.
+
+        ``start``: (N-point event Point, (coarse, fine) located Points) of the fold it starts from.
+        On each level: the fold's ṁ*, m_T*, H/d; the state with the same ṁ* on the branch it lands
+        on; the one at the overshoot feed ṁ*(1 ± overshoot) there, for the front speed
+        (ṁ*_overshoot − ṁ*)/(m_T*_overshoot − m_T*).  Returns the updated row.
+        """
+        self.counts["jumps"] += 1
+        out = dict(row)
+        ev_pt, (c_from, f_from) = start
+        sign = 1.0 if row["kind"] == "feed increase" else -1.0
+        if c_from is None or f_from is None:
+            out["extrapolated"] = False
+            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: its fold was not found on every grid")
+            return out
+        to_branch = None if row["branch_to"] < 0 else branches[row["branch_to"]]
+        near = None
+        if to_branch is not None:
+            at = crossing(to_branch, ev_pt.values["flow_rate"])
+            near = None if at is None else to_branch.points[at[2]]
+        per_level = []
+        for level, origin in ((self.coarse, c_from), (self.base, ev_pt), (self.fine, f_from)):
+            q0 = origin.values["flow_rate"]
+            v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
+            if near is not None:
+                start_pt = near if level is self.base else level.carried(near, self.trace.grid, with_tangent=True)
+                to = None if start_pt is None else level.located(start_pt, "flow_rate", q0)
+                beyond = None if to is None else level.located(to, "flow_rate", q0 * (1.0 + sign * overshoot))
+                if beyond is None:
+                    per_level = None
+                    break
+                v.update(m_T_star_to=to.values["holdup"], H_over_d_to=float(np.exp(to.p)),
+                         m_T_star_beyond=beyond.values["holdup"])
+            per_level.append(v)
+        if per_level is None:
+            out["extrapolated"] = False
+            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: its landing state was not found on every grid")
+            return out
+        names = tuple(per_level[0])
+        ok, _ = order_ok(*per_level, names)
+        best = extrapolate(per_level[1], per_level[2], names) if ok else per_level[2]
+        out.update({k: best[k] for k in names if k != "m_T_star_beyond"})
+        if near is not None:
+            out["depth_ratio"] = best["H_over_d_to"] / best["H_over_d_from"]
+            out["front_speed"] = sign * overshoot * best["mdot_star"] / (best["m_T_star_beyond"] - best["m_T_star_from"])
+        out["extrapolated"] = bool(ok)
+        if ok:
+            self.counts["jumps_extrapolated"] += 1
+        else:
+            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: observed order outside {ORDER_RANGE} "
+                                f"(values of N = {self.fine.n_points})")
+        return out
+
+
+class _CorrectedBranch:
+    """A branch's stability and its extrapolated ṁ*, m_T*, H/d (for the multiplicity intervals)."""
+
+    def __init__(self, branch, values):
+        self.stable, self.negligible, self.index = branch.stable, branch.negligible, branch.index
+        self._values = values
+
+    def values(self, name):
+        return np.array([v[{"flow_rate": "mdot_star", "holdup": "m_T_star"}[name]] for v in self._values])
+
+
+def extrapolated_result(case, trace, result, overshoot, trace_options=None):
+    """``result`` (:func:`chutecli.analysis.inclination.analyse` of ``trace``) with every curve point,
+    event, jump, branch range and multiplicity interval Richardson-extrapolated from the trace grid
+    and the grid with every cell halved (this module's docstring).  Rows gain ``extrapolated``;
+    ``result.accuracy`` says what was done."""
+    from dataclasses import replace
+
+    ex = _Extrapolator(case, trace, trace_options)
+    corrected = {}
+    for k, c in enumerate(trace.curves):
+        corrected.update(ex.curve(k, c))
+    event_rows, starts = [], {}
+    rows = iter(result.events)
+    for k, c in enumerate(trace.curves):
+        for e in c.events:
+            row = dict(next(rows))
+            values, ok, located = ex.event(k, e)
+            row.update(H_over_d=values["H_over_d"], m_T_star=values["m_T_star"], mdot_star=values["mdot_star"],
+                       extrapolated=ok)
+            event_rows.append(row)
+            corrected[_key(k, e.point.s)] = (values, ok)  # its row in curves.csv: the located event itself
+            starts[(e.point.values["flow_rate"], e.point.values["holdup"])] = (e.point, located)
+    point_rows = []
+    for row in result.points:
+        values, ok = corrected[_key(row["curve"], row["s"])]
+        point_rows.append({**row, **{q: values[q] for q in POINT_QUANTITIES}, "extrapolated": ok})
+    branches = split_branches(trace.curves)
+    by_index = {b.index: b for b in branches}
+    jump_rows = []
+    for row in result.jumps:
+        start = starts.get((row["mdot_star"], row["m_T_star_from"]))
+        if start is None:
+            jump_rows.append({**row, "extrapolated": False})
+            ex.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: not from a located event")
+            continue
+        jump_rows.append(ex.jump(row, start, by_index, overshoot))
+    corrected_branches, branch_rows = [], []
+    for b, row in zip(branches, result.branches):
+        values = [corrected[_key(b.curve, pt.s)][0] for pt in b.points]
+        corrected_branches.append(_CorrectedBranch(b, values))
+        m = [v["m_T_star"] for v in values]
+        q = [v["mdot_star"] for v in values]
+        A = [v["H_over_d"] for v in values]
+        branch_rows.append({**row, "m_T_star_min": min(m), "m_T_star_max": max(m), "mdot_star_min": min(q),
+                            "mdot_star_max": max(q), "H_over_d_min": min(A), "H_over_d_max": max(A)})
+    accuracy = {
+        "method": ("Richardson extrapolation, second order, from the trace grid and the grid with every cell halved; "
+                   "observed order checked against the grid with every cell doubled"),
+        "grid_points": ex.grid_points(),
+        **ex.counts,
+        "not_extrapolated": ex.reasons,
+    }
+    return replace(result, points=point_rows, events=event_rows, jumps=jump_rows, branches=branch_rows,
+                   intervals=multiplicity_intervals(corrected_branches), accuracy=accuracy)
