@@ -49,6 +49,21 @@ ORDER_RANGE = (1.5, 3.0)
 #: The order is checked on every this-many-th curve point (and on every event and jump).
 ORDER_CHECK_EVERY = 8
 
+#: Residual to which a curve point is re-converged on the finer and coarser grids, instead of
+#: numerics.tolerance: those values enter only the h² correction, and from the previous point's
+#: shifted state one Newton step gets there (a residual of 4e-6 moved m_T*, ṁ*, H/d, u*_slip, ν̄ by
+#: ≤ 5e-7 relative against full convergence, smooth 16°, H/d 1–60; tests/integration/test_sweep_accuracy.py
+#: checks it), which halves the cost.  Events and jumps are located at numerics.tolerance.
+POINT_TOL = 1e-5
+
+#: An extrapolation whose correction |q_f − q_n|/3 is below this (relative) is accepted whatever the
+#: observed order: the coarsest grid (81 points) is not always in the asymptotic range for the small
+#: corrections (smooth 15.5°, H/d 27–36 on the normal plane: H/d and m_T* corrections 2–3e-5 show
+#: orders 1.2–1.5 from 81/161/321 but 2.05 from 321/641/1281, and the extrapolation from 161/321 is
+#: within 3e-7 there), and even a correction wrong by its whole size leaves the value 2× inside the
+#: 1e-4 aimed at.
+CORRECTION_EXEMPT = 5e-5
+
 #: Differences q_c − q_n and q_n − q_f smaller than this (relative to |q|) are round-off, too small to
 #: measure an order from; the order check passes on them.
 ORDER_NOISE = 1e-9
@@ -68,12 +83,12 @@ def carry(v, old: disc.Grid, new: disc.Grid):
 class Level:
     """The family, corrector and grid of one member of the trace grid family."""
 
-    def __init__(self, case, prm, n_trace, n_points, trace_options=None):
+    def __init__(self, case, prm, n_trace, n_points, trace_options=None, tol=None):
         self.n_points = int(n_points)
         self.grid = trace_grid(case, self.n_points, (n_trace - 1) / (self.n_points - 1))
         self.family = ChuteFamily(prm, self.grid, case.numerics.lock_smoothing)
-        self.cont = Continuation(self.family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance,
-                                                 **(trace_options or {})})
+        self.cont = Continuation(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
+                                                 "tol": case.numerics.tolerance if tol is None else tol})
 
     def quantities(self, x, p):
         """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d)."""
@@ -163,7 +178,7 @@ def order_ok(coarse: dict, mid: dict, fine: dict, names) -> tuple[bool, dict]:
         scale = 1e-7 * max(abs(mid[k]), 1e-300)  # below this both differences are too small to matter
         o = observed_order(coarse[k], mid[k], fine[k])
         orders[k] = o
-        if abs(d1) <= scale and abs(d2) <= scale:
+        if (abs(d1) <= scale and abs(d2) <= scale) or abs(d2) / (2.0**ORDER - 1.0) <= CORRECTION_EXEMPT * abs(mid[k]):
             continue
         if not (ORDER_RANGE[0] <= o <= ORDER_RANGE[1]):
             ok = False
@@ -188,6 +203,8 @@ class _Extrapolator:
         self.base = Level(case, trace.prm, n, n, trace_options)
         self.fine = Level(case, trace.prm, n, 2 * n - 1, trace_options)
         self.coarse = Level(case, trace.prm, n, (n + 1) // 2, trace_options)
+        self.fine_points = Level(case, trace.prm, n, 2 * n - 1, trace_options, POINT_TOL)
+        self.coarse_points = Level(case, trace.prm, n, (n + 1) // 2, trace_options, POINT_TOL)
         self.counts = {"points": 0, "points_extrapolated": 0, "events": 0, "events_extrapolated": 0,
                        "jumps": 0, "jumps_extrapolated": 0}
         self.reasons = []
@@ -202,20 +219,21 @@ class _Extrapolator:
         rows, shift = [], None
         for i, pt in enumerate(curve.points):
             mid = self.base.quantities(pt.x, pt.p)
-            r = self.fine.carried(pt, grid, shift=shift)
+            fine_level, coarse_level = self.fine_points, self.coarse_points
+            r = fine_level.carried(pt, grid, shift=shift)
             if r is None and shift is not None:
-                r = self.fine.carried(pt, grid)
+                r = fine_level.carried(pt, grid)
             if r is None:
                 rows.append((pt, mid, None, None))
                 shift = None
                 continue
-            shift = (r[0] - carry(pt.x, grid, self.fine.grid), r[1] - pt.p)
-            fine = self.fine.quantities(r[0], r[1])
+            shift = (r[0] - carry(pt.x, grid, fine_level.grid), r[1] - pt.p)
+            fine = fine_level.quantities(r[0], r[1])
             check = None
             if i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
-                c = self.coarse.carried(pt, grid)
-                check = False if c is None else order_ok(self.coarse.quantities(c[0], c[1]), mid, fine,
-                                                         ("m_T_star", "mdot_star"))[0]
+                c = coarse_level.carried(pt, grid)
+                check = False if c is None else order_ok(coarse_level.quantities(c[0], c[1]), mid, fine,
+                                                         POINT_QUANTITIES)[0]
             rows.append((pt, mid, fine, check))
         # a point between two order checks is trusted only if both pass
         checks = [i for i, r in enumerate(rows) if r[3] is not None]
@@ -269,6 +287,20 @@ class _Extrapolator:
         return extrapolate(mid, fine), True, (c, f)
 
     # --- jumps ------------------------------------------------------------
+    def _at_feed(self, level, pt, target):
+        """(m_T*, H/d) on ``level``'s curve where ṁ* = ``target``, near the trace-grid point ``pt``."""
+        if level is self.base:
+            q = {"m_T_star": pt.values["holdup"], "mdot_star": pt.values["flow_rate"], "H_over_d": float(np.exp(pt.p))}
+        else:
+            r = level.carried(pt, self.trace.grid)
+            if r is None:
+                return None
+            q = level.quantities(r[0], r[1])
+        dq = target - q["mdot_star"]
+        per_flow = 1.0 / pt.slopes["flow_rate"]
+        return (q["m_T_star"] + dq * pt.slopes["holdup"] * per_flow,
+                q["H_over_d"] * float(np.exp(dq * pt.slopes["parameter"] * per_flow)))
+
     def jump(self, row, start, branches, overshoot):
         """The jump ``row`` (analysed on N points) recomputed on each level and extrapolated.
 
@@ -290,19 +322,34 @@ class _Extrapolator:
         if to_branch is not None:
             at = crossing(to_branch, ev_pt.values["flow_rate"])
             near = None if at is None else to_branch.points[at[2]]
+        targets = lambda q0: (q0, q0 * (1.0 + sign * overshoot))  # noqa: E731 (the landing feed, the overshoot feed)
+        landing = None
+        if near is not None:
+            # on the trace grid, located exactly; on the other two, carried there at the fixed depth
+            # or on the normal plane (as a curve point) and moved along the curve to that grid's own
+            # feed by the trace grid's slopes: the move is O(h²), so its linearisation error O(h⁴)
+            to = self.base.located(near, "flow_rate", ev_pt.values["flow_rate"])
+            # no front speed where the branch landed on ends before the overshoot feed (as analysed)
+            speed = np.isfinite(row["front_speed"])
+            beyond = None if (to is None or not speed) else self.base.located(to, "flow_rate",
+                                                                              targets(ev_pt.values["flow_rate"])[1])
+            landing = None if to is None or (speed and beyond is None) else (to, beyond)
         per_level = []
-        for level, origin in ((self.coarse, c_from), (self.base, ev_pt), (self.fine, f_from)):
+        for level, origin in ((self.coarse_points, c_from), (self.base, ev_pt), (self.fine_points, f_from)):
             q0 = origin.values["flow_rate"]
             v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
-            if near is not None:
-                start_pt = near if level is self.base else level.carried(near, self.trace.grid, with_tangent=True)
-                to = None if start_pt is None else level.located(start_pt, "flow_rate", q0)
-                beyond = None if to is None else level.located(to, "flow_rate", q0 * (1.0 + sign * overshoot))
-                if beyond is None:
+            if landing is not None:
+                states = [self._at_feed(level, pt, target) for pt, target in zip(landing, targets(q0))
+                          if pt is not None]
+                if any(st is None for st in states):
                     per_level = None
                     break
-                v.update(m_T_star_to=to.values["holdup"], H_over_d_to=float(np.exp(to.p)),
-                         m_T_star_beyond=beyond.values["holdup"])
+                v.update(m_T_star_to=states[0][0], H_over_d_to=states[0][1])
+                if len(states) == 2:
+                    v["m_T_star_beyond"] = states[1][0]
+            elif near is not None:
+                per_level = None
+                break
             per_level.append(v)
         if per_level is None:
             out["extrapolated"] = False
@@ -314,7 +361,9 @@ class _Extrapolator:
         out.update({k: best[k] for k in names if k != "m_T_star_beyond"})
         if near is not None:
             out["depth_ratio"] = best["H_over_d_to"] / best["H_over_d_from"]
-            out["front_speed"] = sign * overshoot * best["mdot_star"] / (best["m_T_star_beyond"] - best["m_T_star_from"])
+            if "m_T_star_beyond" in best:
+                out["front_speed"] = (sign * overshoot * best["mdot_star"]
+                                      / (best["m_T_star_beyond"] - best["m_T_star_from"]))
         out["extrapolated"] = bool(ok)
         if ok:
             self.counts["jumps_extrapolated"] += 1
@@ -389,3 +438,87 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None):
     }
     return replace(result, points=point_rows, events=event_rows, jumps=jump_rows, branches=branch_rows,
                    intervals=multiplicity_intervals(corrected_branches), accuracy=accuracy)
+
+
+# ---------------------------------------------------------------------------
+# The reference the extrapolation is tested and benchmarked against
+# ---------------------------------------------------------------------------
+
+def _rich_with_order(levels: list, names):
+    """(Richardson from the two finest of three levels whose cells halve, observed orders)."""
+    return extrapolate(levels[1], levels[2], names), {k: observed_order(*(lv[k] for lv in levels)) for k in names}
+
+
+def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, factors=(2, 4, 8)):
+    """Reference values for the rows of ``plain`` (the trace grid's own analysis of ``trace``):
+    the same points, events and jumps on grids with every cell halved, quartered, eighthed
+    (``factors``; 321, 641, 1281 points from 161), Richardson-extrapolated from the two finest, with
+    the observed order of the three.  Every level is solved to numerics.tolerance, and events and
+    landing states are located exactly on each level (no linear moves).
+
+    ``point_indices``: {curve: indices of its points} to check (default: every 10th and the last).
+    Returns {"points": {(curve, s): (values, orders)}, "events": [(values, orders)],
+    "jumps": [(values, orders) or None]}; jumps values include ``front_speed`` and ``depth_ratio``.
+    For tests and benchmarks (it costs tens of solves on the finest grid per row).
+    """
+    n = trace.grid.n_points
+    grid = trace.grid
+    base = Level(case, trace.prm, n, n)
+    levels = [Level(case, trace.prm, n, (n - 1) * k + 1) for k in factors]
+    out = {"points": {}, "events": [], "jumps": []}
+    for k, c in enumerate(trace.curves):
+        idx = point_indices.get(k, ()) if point_indices is not None else \
+            sorted(set(range(0, len(c.points), 10)) | {len(c.points) - 1})
+        for i in idx:
+            pt = c.points[i]
+            vals = []
+            for lv in levels:
+                r = lv.carried(pt, grid)
+                if r is None:
+                    break
+                vals.append(lv.quantities(r[0], r[1]))
+            if len(vals) == len(levels):
+                out["points"][_key(k, pt.s)] = _rich_with_order(vals, POINT_QUANTITIES)
+    located = {}
+    for k, c in enumerate(trace.curves):
+        for e in c.events:
+            pts = []
+            for lv in levels:
+                q = lv.carried(e.point, grid, with_tangent=True)
+                pts.append(None if q is None else lv.located(q, e.name))
+            if any(q is None for q in pts):
+                out["events"].append(None)
+                continue
+            located[(e.point.values["flow_rate"], e.point.values["holdup"])] = (e.point, pts)
+            out["events"].append(_rich_with_order([lv.quantities(q.x, q.p) for lv, q in zip(levels, pts)],
+                                                  POINT_QUANTITIES[:3]))
+    by_index = {b.index: b for b in split_branches(trace.curves)}
+    for row in plain.jumps:
+        start = located.get((row["mdot_star"], row["m_T_star_from"]))
+        if start is None or row["branch_to"] < 0:
+            out["jumps"].append(None)
+            continue
+        ev_pt, pts = start
+        sign = 1.0 if row["kind"] == "feed increase" else -1.0
+        branch = by_index[row["branch_to"]]
+        near = branch.points[crossing(branch, row["mdot_star"])[2]]
+        to_n = base.located(near, "flow_rate", row["mdot_star"])
+        speed = np.isfinite(row["front_speed"])
+        beyond_n = base.located(to_n, "flow_rate", row["mdot_star"] * (1 + sign * overshoot)) if speed else None
+        per_level = []
+        for lv, f in zip(levels, pts):
+            q0 = f.values["flow_rate"]
+            v = {"mdot_star": q0, "m_T_star_from": f.values["holdup"], "H_over_d_from": float(np.exp(f.p))}
+            to = lv.located(lv.carried(to_n, grid, with_tangent=True), "flow_rate", q0)
+            v.update(m_T_star_to=to.values["holdup"], H_over_d_to=float(np.exp(to.p)))
+            if speed:
+                b = lv.located(lv.carried(beyond_n, grid, with_tangent=True), "flow_rate", q0 * (1 + sign * overshoot))
+                v["m_T_star_beyond"] = b.values["holdup"]
+            per_level.append(v)
+        values, orders = _rich_with_order(per_level, tuple(per_level[0]))
+        values["depth_ratio"] = values["H_over_d_to"] / values["H_over_d_from"]
+        if speed:
+            values["front_speed"] = sign * overshoot * values["mdot_star"] / (values["m_T_star_beyond"]
+                                                                            - values["m_T_star_from"])
+        out["jumps"].append((values, orders))
+    return out

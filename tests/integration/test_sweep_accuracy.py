@@ -1,0 +1,160 @@
+"""Accuracy of a sweep: curve points, folds and jumps within 1e-4 of the truth (issue 15).
+
+The default sweep (numerics.richardson = true, N = 161) reports every curve
+point, event (fold in H/d, extremum of ṁ* or m_T*) and jump Richardson-
+extrapolated from the trace grid and the grid with every cell halved
+(chutecli/analysis/sweep_accuracy.py).  The truth is computed here for the
+same rows on grids with every cell halved, quartered and eighthed (321, 641,
+1281 points), each solved to numerics.tolerance with events and landing
+states located exactly on each grid, Richardson-extrapolated from the two
+finest after checking that the three show order 2 (± 0.1).  The truth's own
+error is then ~(1281/161)⁻³ ≈ 1/500 of the 161/321 extrapolation's, far below
+the 1e-4 asserted.
+
+In the session that made this the default (smooth 16°, H/d 5–15): the
+N = 161 values were up to 2.9e-3 off (front speed; 5e-4 for ṁ* at the folds),
+the extrapolated ones ≤ 8e-6 (points), ≤ 3e-7 (events), ≤ 7e-6 (jumps).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from chutecli.analysis import sweep_accuracy as sa
+from chutecli.analysis.inclination import analyse, sweep_inclination
+from chutecli.case import apply_overrides, load_case
+from chutecli.numerics.continuation import Continuation
+from chutecli.numerics.family import ChuteFamily
+from chutecli.tracing import TRACE_DEFAULTS, trace_inclination
+from conftest import CASES
+
+TARGET = 1e-4
+ORDER_BAND = (1.9, 2.1)
+JUMP_VALUES = ("mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to", "depth_ratio",
+               "front_speed")
+
+
+@lru_cache(maxsize=None)
+def traced(base, theta, hd, overrides=()):
+    case = load_case(CASES / f"jnj1990-{base}.toml")
+    if overrides:
+        case = apply_overrides(case, list(overrides))
+    trace = trace_inclination(case, theta, hd, case.numerics.grid_points)
+    cont = Continuation(ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing),
+                        **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
+    plain = analyse(trace, cont, 0.01, case.name)
+    return case, trace, plain, sa.extrapolated_result(case, trace, plain, 0.01)
+
+
+def rel(a, b):
+    return abs(a / b - 1.0)
+
+
+def check_orders(orders, where):
+    for k, o in orders.items():
+        # NaN: the quantity is the same on every grid (H/d at fixed depth) or round-off-level
+        assert np.isnan(o) or ORDER_BAND[0] <= o <= ORDER_BAND[1], f"{where}: truth's order of {k} is {o:.3f}"
+
+
+def errors(base, theta, hd, overrides=(), point_indices=None):
+    """(largest relative error of the N-point values, of the extrapolated ones) for points, events, jumps."""
+    case, trace, plain, result = traced(base, theta, hd, overrides)
+    truth = sa.fine_grid_truth(case, trace, plain, point_indices=point_indices)
+    out = {}
+    worst_plain = worst = 0.0
+    assert truth["points"]
+    for rp, rx in zip(plain.points, result.points):
+        key = sa._key(rp["curve"], rp["s"])
+        if key not in truth["points"]:
+            continue
+        values, orders = truth["points"][key]
+        check_orders(orders, f"point at H/d {values['H_over_d']:.4g}")
+        assert rx["extrapolated"]
+        worst_plain = max(worst_plain, *(rel(rp[k], values[k]) for k in ("m_T_star", "mdot_star")))
+        worst = max(worst, *(rel(rx[k], values[k]) for k in sa.POINT_QUANTITIES))
+    out["points"] = (worst_plain, worst)
+    worst_plain = worst = 0.0
+    for rp, rx, t in zip(plain.events, result.events, truth["events"], strict=True):
+        assert t is not None, rp
+        values, orders = t
+        check_orders(orders, f"{rp['what']} {rp['kind']}")
+        assert rx["extrapolated"]
+        worst_plain = max(worst_plain, *(rel(rp[k], values[k]) for k in ("H_over_d", "m_T_star", "mdot_star")))
+        worst = max(worst, *(rel(rx[k], values[k]) for k in ("H_over_d", "m_T_star", "mdot_star")))
+    out["events"] = (worst_plain, worst)
+    worst_plain = worst = 0.0
+    for rp, rx, t in zip(plain.jumps, result.jumps, truth["jumps"], strict=True):
+        if t is None:
+            assert rp["branch_to"] < 0  # nowhere to land: only its fold, checked as an event
+            continue
+        values, orders = t
+        check_orders(orders, f"jump at mdot* {rp['mdot_star']:.5g}")
+        assert rx["extrapolated"]
+        names = [k for k in JUMP_VALUES if k in values]
+        worst_plain = max(worst_plain, *(rel(rp[k], values[k]) for k in names))
+        worst = max(worst, *(rel(rx[k], values[k]) for k in names))
+    out["jumps"] = (worst_plain, worst)
+    return out, result
+
+
+def test_default_sweep_points_folds_and_jumps_within_1e4_of_the_truth():
+    """Smooth 16°, H/d 5–15 at the default N = 161: two folds in H/d, four extrema, four jumps."""
+    out, result = errors("smooth", 16.0, (5.0, 15.0))
+    assert len(result.events) >= 4 and len(result.jumps) >= 2
+    assert result.accuracy["grid_points"] == [81, 161, 321]
+    assert result.accuracy["points_extrapolated"] == result.accuracy["points"]
+    for what, (plain, extrapolated) in out.items():
+        assert extrapolated <= TARGET, (what, plain, extrapolated)
+    # the test has teeth: the trace grid's own values are off by more than the target
+    assert max(plain for plain, _ in out.values()) > 10 * TARGET
+
+
+def test_one_newton_step_on_the_finer_grid_is_enough_for_a_curve_point():
+    """POINT_TOL: the finer grid's curve point after one Newton step from the shifted state agrees
+    with the fully converged one to ≤ 1e-6 relative (the extrapolation needs ~1e-5 of the h² term)."""
+    case, trace, plain, result = traced("smooth", 16.0, (5.0, 15.0))
+    ex = sa._Extrapolator(case, trace)
+    shift, worst = None, 0.0
+    for pt in trace.curves[0].points:
+        loose = ex.fine_points.carried(pt, trace.grid, shift=shift)
+        shift = (loose[0] - sa.carry(pt.x, trace.grid, ex.fine.grid), loose[1] - pt.p)
+        tight = ex.fine.carried(pt, trace.grid)
+        a, b = ex.fine.quantities(*loose[:2]), ex.fine.quantities(*tight[:2])
+        worst = max(worst, *(rel(a[k], b[k]) for k in sa.POINT_QUANTITIES))
+    assert worst <= 1e-6
+
+
+def test_richardson_false_keeps_the_trace_grids_values():
+    case = apply_overrides(load_case(CASES / "jnj1990-smooth.toml"), ["numerics.richardson=false"])
+    res = sweep_inclination(case, 16.0, (5.0, 15.0), 41)
+    assert res.accuracy is None and "extrapolated" not in res.points[0]
+    _, _, plain, _ = traced("smooth", 16.0, (5.0, 15.0))
+    on = sweep_inclination(load_case(CASES / "jnj1990-smooth.toml"), 16.0, (5.0, 15.0), 41)
+    assert on.accuracy is not None and all("extrapolated" in r for r in on.points + on.jumps + on.events)
+
+
+def test_order_check_rejects_a_wrong_order_and_passes_round_off():
+    mid = {"q": 1.0}
+    assert sa.order_ok({"q": 1.0 + 4e-3}, mid, {"q": 1.0 - 1e-3}, ["q"])[0]  # order 2
+    assert not sa.order_ok({"q": 1.0 + 1e-3}, mid, {"q": 1.0 - 1e-3}, ["q"])[0]  # order 0
+    assert not sa.order_ok({"q": 1.0 - 4e-3}, mid, {"q": 1.0 - 1e-3}, ["q"])[0]  # differences change sign
+    assert sa.order_ok({"q": 1.0 + 1e-13}, mid, {"q": 1.0 - 1e-13}, ["q"])[0]  # round-off
+    assert sa.order_ok({"q": 1.0 + 1e-5}, mid, {"q": 1.0 - 1e-4}, ["q"])[0]  # correction 3e-5: exempt
+    assert sa.extrapolate({"q": 1.0}, {"q": 0.75}, ["q"])["q"] == pytest.approx(2.0 / 3.0)
+
+
+BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0)) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("base,theta,hd", BENCHMARK_SWEEP + [("rough", 19.0, (1.0, 60.0))])
+def test_benchmark_sweep_folds_and_jumps_within_1e4(base, theta, hd):
+    """The benchmark sweep (smooth 15–18°, H/d 1–60, thick blocks included) and rough 19°: every
+    event and jump, and every 10th curve point."""
+    out, result = errors(base, theta, hd)
+    assert not result.accuracy["not_extrapolated"], result.accuracy["not_extrapolated"]
+    for what, (plain, extrapolated) in out.items():
+        assert extrapolated <= TARGET, (what, plain, extrapolated)
