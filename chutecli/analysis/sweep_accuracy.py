@@ -9,7 +9,8 @@ both values belong to *the same point* of the curve.  How a traced point is
 matched with a point of the finer curve:
 
 - a curve point is carried to the fine grid and re-converged at the same
-  ln(H/d) where the curve moves with the depth (|dp/ds| ≥ :data:`FIXED_DEPTH_SLOPE`),
+  ln(H/d) where the curve moves with the depth (|dp/ds| ≥ :data:`FIXED_DEPTH_SLOPE`)
+  and at a curve's end on the H/d range boundary,
   and on the hyperplane through it normal to its tangent near an H/d turning
   point (where a solve at fixed depth is ill-conditioned or has no solution);
   then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth);
@@ -110,7 +111,8 @@ class Level:
         """
         x0 = carry(pt.x, grid, self.grid)
         t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
-        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE
+        # a curve's end on the H/d range boundary stays on it
+        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind == "boundary"
         tx, tp = (np.zeros_like(x0), 1.0) if fixed_depth else t0
         start = None if shift is None else (x0 + shift[0], pt.p + (0.0 if fixed_depth else shift[1]))
         res = self.cont.correct(x0, pt.p, tx, tp, 0.0, self.family.weights(x0, pt.p), start)

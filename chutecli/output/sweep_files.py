@@ -14,9 +14,9 @@ from .._version import __version__
 from .files import staged_directory, to_json, write_atomic
 
 CURVE_COLUMNS = ["theta_deg", "branch", "s", "H_over_d", "m_T_star", "mdot_star", "nu_mean", "u_slip_star",
-                 "locked_fraction", "regime", "stable", "curve", "point"]
+                 "locked_fraction", "regime", "stable", "curve", "point", "extrapolated"]
 JUMP_COLUMNS = ["theta_deg", "kind", "mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to",
-                "front_speed", "depth_ratio", "overshoot", "branch_from", "branch_to"]
+                "front_speed", "depth_ratio", "overshoot", "branch_from", "branch_to", "extrapolated"]
 
 COLUMN_NOTES = {
     "curves.csv": {
@@ -33,6 +33,11 @@ COLUMN_NOTES = {
         "stable": "kinematic-wave stability under feed control: dmdot*/dm_T* > 0",
         "curve": "index of the connected traced curve the point lies on",
         "point": "regular | start (a seed) | event:<name> (located extremum) | boundary (H/d range end)",
+        "extrapolated": "True: H_over_d, m_T_star, mdot_star, nu_mean, u_slip_star are Richardson-extrapolated "
+                        "from the trace grid and the grid with every cell halved (numerics.richardson; an event "
+                        "point is the event located on each grid); False: that finer grid's values (observed "
+                        "order out of range, see sweep.json accuracy); empty: the trace grid's own values "
+                        "(numerics.richardson = false). locked_fraction and regime are the trace grid's",
     },
     "jumps.csv": {
         "kind": "feed increase (past the largest feed a stable branch carries, at its high-m_T* end) or feed "
@@ -46,6 +51,9 @@ COLUMN_NOTES = {
                        "c -> 0 as the overshoot -> 0",
         "depth_ratio": "H_to / H_from", "overshoot": "relative feed overshoot used for front_speed",
         "branch_from": "branch that ends", "branch_to": "branch jumped to (-1: no stable state at this feed found)",
+        "extrapolated": "True: every number Richardson-extrapolated (the fold, the landing state and the overshoot "
+                        "state recomputed on the grid with every cell halved); False: that finer grid's (see "
+                        "sweep.json accuracy); empty: the trace grid's own (numerics.richardson = false)",
     },
 }
 
@@ -146,6 +154,7 @@ def sweep_summary(case, results, H_over_d_range, grid_points) -> dict:
                                            for a, b, n in r.intervals],
                 "gaps_without_solution": [{"H_over_d_from": a, "H_over_d_to": b} for a, b in r.gaps],
                 "seconds": r.seconds,
+                "accuracy": r.accuracy,
             }
             for r in results
         ],

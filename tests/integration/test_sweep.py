@@ -110,7 +110,10 @@ def test_rough_18_dense_block_curve_is_monotonic_and_a_separate_loose_curve_exis
     pts = pd.DataFrame(res.points)
     block = pts[pts.curve == 0].sort_values("s")
     assert block.H_over_d.min() == pytest.approx(1.0) and block.H_over_d.max() == pytest.approx(60.0)
-    assert np.all(np.diff(block.mdot_star) > 0) and np.all(np.diff(block.m_T_star) > 0)
+    # monotonic up to round-off: the seed at H/d = 1 and the curve's end located on the boundary
+    # (~1e-12 below it) are one state, whose values, each Richardson-extrapolated, differ by ~3e-12
+    for q in (block.mdot_star, block.m_T_star):
+        assert np.all(np.diff(q) > -1e-10 * q.to_numpy()[1:])
     assert block.stable.all()
     thick = block[block.H_over_d > 5]  # a layer one or two grains deep is only partly locked
     assert (thick.locked_fraction > 0.85).all()
@@ -203,6 +206,7 @@ def test_golden_sweep(base, dataframe_regression):
     res = inclination(base, g["theta"], (), g["hd"], g["n"], GOLDEN_STEP)
     curves = pd.DataFrame(res.points).drop(columns=["point"])
     curves["stable"] = curves["stable"].astype(int)
+    curves["extrapolated"] = curves["extrapolated"].astype(int)
     dataframe_regression.check(curves, basename=f"{base}_curves", default_tolerance=dict(rtol=1e-6),
                                tolerances=CURVE_TOLERANCES)
 
@@ -212,5 +216,6 @@ def test_golden_jumps(base, dataframe_regression):
     g = GOLDEN[base]
     res = inclination(base, g["theta"], (), g["hd"], g["n"], GOLDEN_STEP)
     jumps = pd.DataFrame(res.jumps)
+    jumps["extrapolated"] = jumps["extrapolated"].astype(int)
     assert len(jumps) > 0
     dataframe_regression.check(jumps, basename=f"{base}_jumps", default_tolerance=dict(rtol=1e-7, atol=1e-10))
