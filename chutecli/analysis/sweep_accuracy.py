@@ -192,7 +192,8 @@ def extrapolate(mid: dict, fine: dict, names=POINT_QUANTITIES) -> dict:
     return {k: float(fine[k] + (fine[k] - mid[k]) / (2.0**ORDER - 1.0)) for k in names}
 
 
-def _key(curve, s):
+def row_key(curve, s):
+    """The key of a curve point's row (curves.csv): its curve and arclength, as the analysis dedups them."""
     return curve, round(float(s), 12)
 
 
@@ -243,7 +244,7 @@ class _Extrapolator:
         for i, (pt, mid, fine, check) in enumerate(rows):
             self.counts["points"] += 1
             if fine is None:
-                out[_key(k, pt.s)] = (mid, False)
+                out[row_key(k, pt.s)] = (mid, False)
                 self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: no state on the {self.fine.n_points}-point "
                                     f"grid close by (values of N = {self.base.n_points})")
                 continue
@@ -251,10 +252,10 @@ class _Extrapolator:
             after = min((j for j in checks if j >= i), default=None)
             trusted = all(rows[j][3] for j in (before, after) if j is not None)
             if trusted:
-                out[_key(k, pt.s)] = (extrapolate(mid, fine), True)
+                out[row_key(k, pt.s)] = (extrapolate(mid, fine), True)
                 self.counts["points_extrapolated"] += 1
             else:
-                out[_key(k, pt.s)] = (fine, False)
+                out[row_key(k, pt.s)] = (fine, False)
                 if check is False:
                     self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: observed order outside "
                                         f"{ORDER_RANGE} (values of N = {self.fine.n_points})")
@@ -406,11 +407,11 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None):
             row.update(H_over_d=values["H_over_d"], m_T_star=values["m_T_star"], mdot_star=values["mdot_star"],
                        extrapolated=ok)
             event_rows.append(row)
-            corrected[_key(k, e.point.s)] = (values, ok)  # its row in curves.csv: the located event itself
+            corrected[row_key(k, e.point.s)] = (values, ok)  # its row in curves.csv: the located event itself
             starts[(e.point.values["flow_rate"], e.point.values["holdup"])] = (e.point, located)
     point_rows = []
     for row in result.points:
-        values, ok = corrected[_key(row["curve"], row["s"])]
+        values, ok = corrected[row_key(row["curve"], row["s"])]
         point_rows.append({**row, **{q: values[q] for q in POINT_QUANTITIES}, "extrapolated": ok})
     branches = split_branches(trace.curves)
     by_index = {b.index: b for b in branches}
@@ -424,7 +425,7 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None):
         jump_rows.append(ex.jump(row, start, by_index, overshoot))
     corrected_branches, branch_rows = [], []
     for b, row in zip(branches, result.branches):
-        values = [corrected[_key(b.curve, pt.s)][0] for pt in b.points]
+        values = [corrected[row_key(b.curve, pt.s)][0] for pt in b.points]
         corrected_branches.append(_CorrectedBranch(b, values))
         m = [v["m_T_star"] for v in values]
         q = [v["mdot_star"] for v in values]
@@ -480,7 +481,7 @@ def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, fact
                     break
                 vals.append(lv.quantities(r[0], r[1]))
             if len(vals) == len(levels):
-                out["points"][_key(k, pt.s)] = _rich_with_order(vals, POINT_QUANTITIES)
+                out["points"][row_key(k, pt.s)] = _rich_with_order(vals, POINT_QUANTITIES)
     located = {}
     for k, c in enumerate(trace.curves):
         for e in c.events:

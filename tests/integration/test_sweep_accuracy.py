@@ -67,9 +67,9 @@ def errors(base, theta, hd, overrides=(), point_indices=None):
     worst_plain = worst = 0.0
     assert truth["points"]
     for rp, rx in zip(plain.points, result.points):
-        key = sa._key(rp["curve"], rp["s"])
-        if key not in truth["points"]:
-            continue
+        key = sa.row_key(rp["curve"], rp["s"])
+        if key not in truth["points"] or rp["point"].startswith("event:"):
+            continue  # an event's row holds the event located on each grid: checked with the events
         values, orders = truth["points"][key]
         check_orders(orders, f"point at H/d {values['H_over_d']:.4g}")
         assert rx["extrapolated"]
