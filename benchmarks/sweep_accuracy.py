@@ -107,7 +107,9 @@ def accuracy():
         def note(kind, errs_plain, errs_rich, orders):
             worst["plain"][kind] = max(worst["plain"].get(kind, 0.0), *errs_plain)
             worst["richardson"][kind] = max(worst["richardson"].get(kind, 0.0), *errs_rich)
-            finite = [o for o in orders.values() if np.isfinite(o)]
+            # the order where the truth's two extrapolations differ measurably (> 1e-6)
+            finite = [o for o, spread in orders.values() if np.isfinite(o) and spread > 1e-6]
+            worst["truth_spread"] = max(worst.get("truth_spread", 0.0), *(sp for _, sp in orders.values()))
             if finite:
                 worst["truth_order_range"] = [min(worst["truth_order_range"][0], *finite),
                                               max(worst["truth_order_range"][1], *finite)]
@@ -130,12 +132,13 @@ def accuracy():
         row.update(worst)
         out.append(row)
         print(f"  θ = {theta:g}°: plain {worst['plain']}  richardson {worst['richardson']}  "
-              f"truth orders {worst['truth_order_range']}", flush=True)
+              f"truth orders {worst['truth_order_range']} spread {worst.get('truth_spread')}", flush=True)
     overall = {way: {kind: max(r[way].get(kind, 0.0) for r in out)
                      for kind in ("curve_points", "folds_and_extrema", "jumps")} for way in ("plain", "richardson")}
     return {"per_inclination": out, "worst_relative_error": overall,
             "truth": "fine_grid_truth: Richardson from 641/1281 points of the trace grid family, order from "
-                     "321/641/1281; curve points every 10th"}
+                     "321/641/1281 where its two extrapolations differ by > 1e-6 (truth_order_range), truth_spread the "
+                     "largest |R(641,1281) - R(321,641)|/|R|; curve points every 10th"}
 
 
 def main():

@@ -448,8 +448,11 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None):
 # ---------------------------------------------------------------------------
 
 def _rich_with_order(levels: list, names):
-    """(Richardson from the two finest of three levels whose cells halve, observed orders)."""
-    return extrapolate(levels[1], levels[2], names), {k: observed_order(*(lv[k] for lv in levels)) for k in names}
+    """(Richardson from the two finest of three levels whose cells halve, {name: (observed order,
+    relative spread |R(finest two) − R(coarsest two)|/|R|)})."""
+    fine, coarse = extrapolate(levels[1], levels[2], names), extrapolate(levels[0], levels[1], names)
+    return fine, {k: (observed_order(*(lv[k] for lv in levels)), abs(fine[k] - coarse[k]) / max(abs(fine[k]), 1e-300))
+                  for k in names}
 
 
 def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, factors=(2, 4, 8)):
@@ -460,8 +463,9 @@ def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, fact
     landing states are located exactly on each level (no linear moves).
 
     ``point_indices``: {curve: indices of its points} to check (default: every 10th and the last).
-    Returns {"points": {(curve, s): (values, orders)}, "events": [(values, orders)],
-    "jumps": [(values, orders) or None]}; jumps values include ``front_speed`` and ``depth_ratio``.
+    Returns {"points": {(curve, s): (values, checks)}, "events": [(values, checks) or None],
+    "jumps": [(values, checks) or None]}, ``checks`` = {name: (observed order, spread)} with the
+    spread |R(641, 1281) − R(321, 641)|/|R|; jumps values include ``front_speed`` and ``depth_ratio``.
     For tests and benchmarks (it costs tens of solves on the finest grid per row).
     """
     n = trace.grid.n_points

@@ -33,6 +33,7 @@ from conftest import CASES
 
 TARGET = 1e-4
 ORDER_BAND = (1.9, 2.1)
+TRUTH_SPREAD = 1e-6  # 100× below the target
 JUMP_VALUES = ("mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to", "depth_ratio",
                "front_speed")
 
@@ -53,10 +54,15 @@ def rel(a, b):
     return abs(a / b - 1.0)
 
 
-def check_orders(orders, where):
-    for k, o in orders.items():
+def check_orders(checks, where):
+    """The truth is trusted where 321/641/1281 show order 2 (± 0.1), or where its two
+    extrapolations R(321, 641) and R(641, 1281) agree to TRUTH_SPREAD anyway (the differences are
+    then so small, ≤ ~1e-7 of the value, that their ratio is round-off and higher-order noise:
+    orders 1.7–2.7 were seen there, smooth 16.5–17° and rough 19°)."""
+    for k, (o, spread) in checks.items():
         # NaN: the quantity is the same on every grid (H/d at fixed depth) or round-off-level
-        assert np.isnan(o) or ORDER_BAND[0] <= o <= ORDER_BAND[1], f"{where}: truth's order of {k} is {o:.3f}"
+        assert np.isnan(o) or ORDER_BAND[0] <= o <= ORDER_BAND[1] or spread <= TRUTH_SPREAD, \
+            f"{where}: truth's order of {k} is {o:.3f}, spread {spread:.1e}"
 
 
 def errors(base, theta, hd, overrides=(), point_indices=None):
