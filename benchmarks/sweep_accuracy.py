@@ -2,15 +2,19 @@
 
     python benchmarks/sweep_accuracy.py                 # → benchmarks/results-sweep-accuracy.json
     python benchmarks/sweep_accuracy.py --repeats 3 --out /tmp/r.json
-    python benchmarks/sweep_accuracy.py --no-truth      # timing only
+    python benchmarks/sweep_accuracy.py --sections cli,cpu   # timing only
 
 1. Time: the benchmark sweep `chute sweep cases/jnj1990-smooth.toml --theta 15:18:0.5 --jobs 2`
    (plots on, as shipped) with numerics.richardson = true (the default: curves, folds and jumps
    Richardson-extrapolated, chutecli/analysis/sweep_accuracy.py) and = false (the trace grid's own
    values, the behaviour before), alternating, each in a fresh subprocess into a temporary folder.
    Wall time (time.perf_counter around the subprocess) and CPU time (user + system of the
-   subprocess and every process it waited for: resource.getrusage(RUSAGE_CHILDREN) deltas, so the
-   worker pool's CPU counts).  The load average is recorded before each run.
+   subprocess and the processes it waited for: resource.getrusage(RUSAGE_CHILDREN) deltas; the
+   pool's workers are not among them, so this is mostly the coordinating process).  The load
+   average is recorded before each run.
+1b. CPU per inclination: sweep_inclination at each inclination of that sweep in this process,
+   richardson false and true alternating, time.process_time (robust to a loaded machine, where the
+   command's wall time is not).
 2. Accuracy: for each inclination of that sweep, in this process, the trace (N = 161) analysed
    both ways and compared with fine_grid_truth (the same rows on 321, 641, 1281 points, solved
    to numerics.tolerance, events and landing states located exactly on each, Richardson from
@@ -76,6 +80,36 @@ def timing(repeats: int):
     return {"command": f"chute sweep cases/jnj1990-smooth.toml --theta {THETAS} --jobs 2 "
                        "--set numerics.richardson=true|false",
             "runs": runs, "median": med, "ratio_richardson_over_plain": ratio}
+
+
+def cpu_in_process(repeats: int):
+    """CPU time (time.process_time, this process only: no pool) of sweep_inclination at each inclination
+    of the benchmark sweep, richardson false and true alternating, after one untimed warm-up."""
+    from chutecli.analysis.inclination import sweep_inclination
+    from chutecli.case import load_case
+
+    case = load_case(CASE)
+    hd = (case.sweep.H_over_d_min, case.sweep.H_over_d_max)
+    sweep_inclination(case, 16.0, (9.0, 11.0), case.numerics.grid_points, richardson=True)  # warm-up
+    per = []
+    for theta in np.arange(15.0, 18.0 + 1e-9, 0.5):
+        theta = float(theta)
+        times = {"plain": [], "richardson": []}
+        for k in range(repeats):
+            order = (("plain", False), ("richardson", True)) if k % 2 == 0 else (("richardson", True), ("plain", False))
+            for name, flag in order:
+                t0 = time.process_time()
+                sweep_inclination(case, theta, hd, case.numerics.grid_points, richardson=flag)
+                times[name].append(time.process_time() - t0)
+        row = {"theta_deg": theta, **{k: float(np.median(v)) for k, v in times.items()}, "runs": times,
+               "load": os.getloadavg()[0]}
+        per.append(row)
+        print(f"  θ = {theta:g}°: plain {row['plain']:.2f} s  richardson {row['richardson']:.2f} s  "
+              f"ratio {row['richardson'] / row['plain']:.3f}  load {row['load']:.1f}", flush=True)
+    total = {k: sum(r[k] for r in per) for k in ("plain", "richardson")}
+    return {"what": "CPU seconds of sweep_inclination (seed scan, trace, analysis, and for richardson the "
+                    "extrapolation), median of the repeats, in one process, alternating",
+            "per_inclination": per, "total": total, "ratio_richardson_over_plain": total["richardson"] / total["plain"]}
 
 
 def accuracy():
@@ -144,7 +178,9 @@ def accuracy():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--no-truth", action="store_true")
+    ap.add_argument("--sections", default="cli,cpu,accuracy",
+                    help="comma list of: cli (the command, wall and CPU), cpu (in-process CPU per inclination), "
+                         "accuracy (against fine_grid_truth)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results-sweep-accuracy.json")
     args = ap.parse_args()
     import platform
@@ -153,10 +189,18 @@ def main():
 
     result = {"chutecli_version": chutecli.__version__, "python": platform.python_version(),
               "cpus": os.cpu_count(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    print("1. time: the benchmark sweep, extrapolated (richardson) and the trace grid's own (plain), alternating")
-    result["timing"] = timing(args.repeats)
-    print("  ratio richardson/plain:", {k: round(v, 3) for k, v in result["timing"]["ratio_richardson_over_plain"].items()})
-    if not args.no_truth:
+    sections = set(args.sections.split(","))
+    if "cli" in sections:
+        print("1a. time: the benchmark sweep command, extrapolated (richardson) and the trace grid's own (plain), "
+              "alternating")
+        result["timing"] = timing(args.repeats)
+        print("  ratio richardson/plain:",
+              {k: round(v, 3) for k, v in result["timing"]["ratio_richardson_over_plain"].items()})
+    if "cpu" in sections:
+        print("1b. CPU per inclination, in one process")
+        result["cpu_in_process"] = cpu_in_process(args.repeats)
+        print(f"  total ratio richardson/plain: {result['cpu_in_process']['ratio_richardson_over_plain']:.3f}")
+    if "accuracy" in sections:
         print("2. accuracy against fine_grid_truth")
         result["accuracy"] = accuracy()
         print("  worst:", result["accuracy"]["worst_relative_error"])

@@ -147,7 +147,7 @@ def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, ov
     if case.numerics.richardson if richardson is None else richardson:
         from .sweep_accuracy import extrapolated_result
 
-        result = extrapolated_result(case, trace, result, overshoot, trace_options)
+        result = extrapolated_result(case, trace, result, overshoot, trace_options, n)
     result.seconds = time.perf_counter() - t0
     return result
 

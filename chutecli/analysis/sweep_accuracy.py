@@ -111,8 +111,8 @@ class Level:
         """
         x0 = carry(pt.x, grid, self.grid)
         t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
-        # a curve's end on the H/d range boundary stays on it
-        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind == "boundary"
+        # a curve's end on the H/d range boundary stays on it, and a seed at its depth
+        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
         tx, tp = (np.zeros_like(x0), 1.0) if fixed_depth else t0
         start = None if shift is None else (x0 + shift[0], pt.p + (0.0 if fixed_depth else shift[1]))
         res = self.cont.correct(x0, pt.p, tx, tp, 0.0, self.family.weights(x0, pt.p), start)
@@ -127,8 +127,8 @@ class Level:
         """From ``pt`` (a Point of this level's curve), the nearby point where dg/ds = 0 (``target``
         None: the extremum of functional g = ``name``, a fold if g = p) or where g = ``target``.
 
-        For a level, Newton's method in arclength first; else (and for an extremum) a sign change is
-        bracketed by steps ±h along the curve (h from 1e-3, ×4 up to 1 in arclength) and located
+        Newton's method in arclength (a level) or the secant method on dg/ds (an extremum) first;
+        should it fail, a sign change is bracketed by steps ±h along the curve (h from 1e-3, ×4 up to 1 in arclength) and located
         by the Illinois method in arclength, as the tracer locates its events.
         """
         def fn(q):
@@ -147,6 +147,17 @@ class Level:
                     break
                 if abs(fn(q)) <= ftol:
                     return q
+        if target is None:
+            # the secant method on dg/ds in arclength: the event moves O(h²) between grids
+            a, fa, b = 0.0, f0, 1e-3
+            for _ in range(10):
+                q = self.cont.step_from(pt, b)
+                if q is None or q.slopes[name] == fa:
+                    break
+                fb = q.slopes[name]
+                if abs(b - a) <= tol or fb == 0.0:
+                    return q
+                a, fa, b = b, fb, b - fb * (b - a) / (fb - fa)
         h = 1e-3
         while h <= 1.0:
             for c in (h, -h):
@@ -188,8 +199,25 @@ def order_ok(coarse: dict, mid: dict, fine: dict, names) -> tuple[bool, dict]:
 
 
 def extrapolate(mid: dict, fine: dict, names=POINT_QUANTITIES) -> dict:
-    """q∞ = q_f + (q_f − q_n)/(2^p − 1) for every quantity (docs/model.md §7)."""
-    return {k: float(fine[k] + (fine[k] - mid[k]) / (2.0**ORDER - 1.0)) for k in names}
+    """q∞ = q_f + (q_f − q_n)/(2^p − 1) for every quantity (docs/model.md §7).
+
+    ν̄ is moved with m_T*/(H/d) instead, so that m_T* = (H/d) ν̄ (+ the tail above the matching
+    height under the asymptotic surface, the finer grid's) holds for the extrapolated values as on
+    every grid; extrapolating it on its own would break that at the h³ level (~1e-6)."""
+    out = {k: float(fine[k] + (fine[k] - mid[k]) / (2.0**ORDER - 1.0)) for k in names}
+    if {"nu_mean", "m_T_star", "H_over_d"} <= set(names):
+        out["nu_mean"] = float(fine["nu_mean"] + out["m_T_star"] / out["H_over_d"]
+                               - fine["m_T_star"] / fine["H_over_d"])
+    return out
+
+
+def _uniform_points(case, trace, grid_points=None):
+    """n, the uniform point count the trace grid was made with (a clustered grid has its cluster on top)."""
+    n = int(grid_points or case.numerics.grid_points)
+    if trace_grid(case, n) != trace.grid:
+        raise ValueError(f"the trace grid ({trace.grid.n_points} points) is not the {n}-point trace grid: "
+                         f"pass the grid_points it was traced with")
+    return n
 
 
 def row_key(curve, s):
@@ -200,8 +228,8 @@ def row_key(curve, s):
 class _Extrapolator:
     """The three levels of one trace and the extrapolated values of its points, events and jumps."""
 
-    def __init__(self, case, trace, trace_options=None):
-        n = trace.grid.n_points
+    def __init__(self, case, trace, trace_options=None, grid_points=None):
+        n = _uniform_points(case, trace, grid_points)
         self.trace = trace
         self.base = Level(case, trace.prm, n, n, trace_options)
         self.fine = Level(case, trace.prm, n, 2 * n - 1, trace_options)
@@ -387,14 +415,15 @@ class _CorrectedBranch:
         return np.array([v[{"flow_rate": "mdot_star", "holdup": "m_T_star"}[name]] for v in self._values])
 
 
-def extrapolated_result(case, trace, result, overshoot, trace_options=None):
+def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid_points=None):
     """``result`` (:func:`chutecli.analysis.inclination.analyse` of ``trace``) with every curve point,
     event, jump, branch range and multiplicity interval Richardson-extrapolated from the trace grid
     and the grid with every cell halved (this module's docstring).  Rows gain ``extrapolated``;
-    ``result.accuracy`` says what was done."""
+    ``result.accuracy`` says what was done.  ``grid_points``: the n the trace was made with
+    (default the case's; under the asymptotic surface the trace grid has more points, its cluster)."""
     from dataclasses import replace
 
-    ex = _Extrapolator(case, trace, trace_options)
+    ex = _Extrapolator(case, trace, trace_options, grid_points)
     corrected = {}
     for k, c in enumerate(trace.curves):
         corrected.update(ex.curve(k, c))
@@ -455,20 +484,21 @@ def _rich_with_order(levels: list, names):
                   for k in names}
 
 
-def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, factors=(2, 4, 8)):
+def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, factors=(2, 4, 8), grid_points=None):
     """Reference values for the rows of ``plain`` (the trace grid's own analysis of ``trace``):
     the same points, events and jumps on grids with every cell halved, quartered, eighthed
     (``factors``; 321, 641, 1281 points from 161), Richardson-extrapolated from the two finest, with
     the observed order of the three.  Every level is solved to numerics.tolerance, and events and
     landing states are located exactly on each level (no linear moves).
 
+    ``grid_points``: the n the trace was made with (default the case's).
     ``point_indices``: {curve: indices of its points} to check (default: every 10th and the last).
     Returns {"points": {(curve, s): (values, checks)}, "events": [(values, checks) or None],
     "jumps": [(values, checks) or None]}, ``checks`` = {name: (observed order, spread)} with the
     spread |R(641, 1281) − R(321, 641)|/|R|; jumps values include ``front_speed`` and ``depth_ratio``.
     For tests and benchmarks (it costs tens of solves on the finest grid per row).
     """
-    n = trace.grid.n_points
+    n = _uniform_points(case, trace, grid_points)
     grid = trace.grid
     base = Level(case, trace.prm, n, n)
     levels = [Level(case, trace.prm, n, (n - 1) * k + 1) for k in factors]

@@ -192,7 +192,9 @@ class Numerics:
         A solve (Newton) also converges on 2n − 1 and 4n − 3 points and
         reports m_T*, ṁ*, u*_slip extrapolated from the two (Richardson,
         second order); profiles are those of the 4n − 3 grid.  False: every
-        number is the n-point grid's own.  Traces (sweep) do not extrapolate.
+        number is the n-point grid's own.  A sweep (true) extrapolates its
+        curve points, folds and jumps from the trace grid and the grid with
+        every cell halved (:mod:`chutecli.analysis.sweep_accuracy`).
     """
 
     grid_points: int = 161

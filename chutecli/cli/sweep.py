@@ -149,5 +149,26 @@ def _print_sweep(case, results, target, wrote_plot):
         out.print(line, highlight=False)
     out.print("front speed c = Δṁ*/Δm_T* in units of √(g d) for a feed 1 % beyond the threshold (→ 0 at it); "
               "positive = down the chute.", highlight=False)
+    out.print(_accuracy_line(results), highlight=False)
     out.print(f"wrote {target}/ (curves.csv, jumps.csv, sweep.json{', curves.png' if wrote_plot else ''}, "
               f"inclinations/)", highlight=False)
+
+
+def _accuracy_line(results) -> str:
+    """What the sweep's numbers are: Richardson-extrapolated (numerics.richardson) or one grid's."""
+    acc = [r.accuracy for r in results if r.accuracy is not None]
+    if not acc:
+        n = results[0].grid_points if results else "N"
+        return (f"accuracy: every number is the trace grid's own (N = {n}, numerics.richardson = false): "
+                f"~0.2 % off, ~2 % on thick blocks")
+    grids = acc[0]["grid_points"]
+    counts = {k: sum(a[k] for a in acc) for k in ("points", "points_extrapolated", "events", "events_extrapolated",
+                                                  "jumps", "jumps_extrapolated")}
+    line = (f"accuracy: curve points, folds/extrema and jumps Richardson-extrapolated from N = {grids[1]} and "
+            f"{grids[2]} (order checked against {grids[0]}): {counts['points_extrapolated']} of {counts['points']} "
+            f"points, {counts['events_extrapolated']} of {counts['events']} events, {counts['jumps_extrapolated']} "
+            f"of {counts['jumps']} jumps")
+    missed = sum(len(a["not_extrapolated"]) for a in acc)
+    if missed:
+        line += "; the rest are not extrapolated (extrapolated = False in the CSVs; why: sweep.json accuracy)"
+    return line

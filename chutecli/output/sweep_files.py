@@ -64,7 +64,10 @@ def fingerprint(case, theta_deg, H_over_d_range, grid_points, overshoot) -> str:
     for section in ("output", "sweep", "flow", "transient", "name", "description", "parallel"):
         d.pop(section, None)
     key = json.dumps({"case": d, "theta": float(theta_deg), "hd": [float(v) for v in H_over_d_range],
-                      "n": int(grid_points), "overshoot": float(overshoot), "version": __version__},
+                      "n": int(grid_points), "overshoot": float(overshoot), "version": __version__,
+                      # 2: rows Richardson-extrapolated under numerics.richardson (issue 15); older checkpoints
+                      # of the same version hold the trace grid's own values
+                      "rows": 2},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 

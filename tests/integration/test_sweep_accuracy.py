@@ -152,15 +152,16 @@ def test_order_check_rejects_a_wrong_order_and_passes_round_off():
     assert sa.extrapolate({"q": 1.0}, {"q": 0.75}, ["q"])["q"] == pytest.approx(2.0 / 3.0)
 
 
-BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0)) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
+BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0), ()) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
+OTHERS = [("rough", 19.0, (1.0, 60.0), ()), ("smooth", 16.0, (5.0, 30.0), ("model.free_surface=asymptotic",))]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("base,theta,hd", BENCHMARK_SWEEP + [("rough", 19.0, (1.0, 60.0))])
-def test_benchmark_sweep_folds_and_jumps_within_1e4(base, theta, hd):
-    """The benchmark sweep (smooth 15–18°, H/d 1–60, thick blocks included) and rough 19°: every
-    event and jump, and every 10th curve point."""
-    out, result = errors(base, theta, hd)
+@pytest.mark.parametrize("base,theta,hd,overrides", BENCHMARK_SWEEP + OTHERS)
+def test_benchmark_sweep_folds_and_jumps_within_1e4(base, theta, hd, overrides):
+    """The benchmark sweep (smooth 15–18°, H/d 1–60, thick blocks included), rough 19° and the
+    asymptotic surface (clustered grids): every event and jump, and every 10th curve point."""
+    out, result = errors(base, theta, hd, overrides)
     assert not result.accuracy["not_extrapolated"], result.accuracy["not_extrapolated"]
     for what, (plain, extrapolated) in out.items():
         assert extrapolated <= TARGET, (what, plain, extrapolated)
