@@ -121,7 +121,7 @@ def accuracy():
     from chutecli.tracing import TRACE_DEFAULTS, trace_inclination
 
     case = load_case(CASE)
-    rel = lambda a, b: abs(a / b - 1.0)  # noqa: E731
+    rel = lambda a, b: abs(a / b - 1.0)
     out = []
     jump_names = ("mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to", "depth_ratio",
                   "front_speed")

@@ -392,6 +392,8 @@ def _no_curve_message(case, results, H_over_d_range, n) -> str:
 
 def _trace_inclinations(case, todo, H_over_d_range, n, overshoot, jobs, note, finished, scheduler=None):
     """Trace each (θ, fingerprint) of ``todo``, calling ``finished(result, fingerprint)`` as each ends."""
+    from functools import partial
+
     from .analysis.inclination import sweep_inclination
 
     if not todo:
@@ -399,7 +401,8 @@ def _trace_inclinations(case, todo, H_over_d_range, n, overshoot, jobs, note, fi
     if scheduler is None and (jobs == 1 or len(todo) == 1):
         for k, (th, fp) in enumerate(todo, start=1):
             note(Step(f"sweep {case.name}: tracing θ = {th:g}° ({k} of {len(todo)})", k - 1, len(todo)))
-            finished(sweep_inclination(case, th, H_over_d_range, n, overshoot, progress=note), fp)
+            finished(sweep_inclination(case, th, H_over_d_range, n, overshoot, progress=note,
+                                       richardson=case.numerics.richardson), fp)
             note(Step(f"sweep {case.name}: θ = {th:g}° done ({k} of {len(todo)})", k, len(todo)))
         return
     from .parallel import executor
@@ -409,7 +412,8 @@ def _trace_inclinations(case, todo, H_over_d_range, n, overshoot, jobs, note, fi
     with executor(k, scheduler) as ex:
         note(Step(f"sweep {case.name}: tracing {len(todo)} inclinations {where}", 0, len(todo)))
         args = [(case, th, H_over_d_range, n, overshoot) for th, _ in todo]
-        for count, (i, res) in enumerate(ex.map_unordered(sweep_inclination, args), start=1):
+        task = partial(sweep_inclination, richardson=case.numerics.richardson)
+        for count, (i, res) in enumerate(ex.map_unordered(task, args), start=1):
             th, fp = todo[i]
             finished(res, fp)
             note(Step(f"sweep {case.name}: θ = {th:g}° done ({count} of {len(todo)})", count, len(todo)))

@@ -126,13 +126,16 @@ def analyse(trace: InclinationTrace, cont: Continuation | None = None, overshoot
 
 
 def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, overshoot=0.01, progress=None,
-                      seed_depths=SEED_DEPTHS, richardson=None, **trace_options):
+                      seed_depths=SEED_DEPTHS, richardson=False, **trace_options):
     """Trace and analyse one inclination (the unit of work of a sweep).
 
-    ``richardson`` (default ``case.numerics.richardson``): every curve point,
-    fold, extremum and jump Richardson-extrapolated from the trace grid and the
-    one with every cell halved (:mod:`chutecli.analysis.sweep_accuracy`); False:
-    the trace grid's own values.  ``trace_options`` override
+    ``richardson``: every curve point, fold, extremum and jump
+    Richardson-extrapolated from the trace grid and the one with every cell
+    halved (:mod:`chutecli.analysis.sweep_accuracy`); ``chute sweep`` and
+    :func:`chutecli.workflows.sweep` pass ``case.numerics.richardson``.  False
+    (the default here, for the other users of traced curves: ``compare``,
+    ``fit``, which compare with data on the trace grid's own terms): the trace
+    grid's own values.  ``trace_options`` override
     :data:`TRACE_DEFAULTS` (e.g. a fixed step for reproducible point positions).
     """
     import time
@@ -144,7 +147,7 @@ def sweep_inclination(case, theta_deg, H_over_d_range=None, grid_points=None, ov
     family = ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing)
     cont = Continuation(family, **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance, **trace_options})
     result = analyse(trace, cont, overshoot, case.name)
-    if case.numerics.richardson if richardson is None else richardson:
+    if richardson:
         from .sweep_accuracy import extrapolated_result
 
         result = extrapolated_result(case, trace, result, overshoot, trace_options, n)

@@ -34,11 +34,11 @@ import numpy as np
 
 from ..model.equations import volume_fraction_from_logit
 from ..numerics import discretisation as disc
-from .branches import crossing, multiplicity_intervals, split_branches
 from ..numerics.continuation import Continuation, illinois
 from ..numerics.family import ChuteFamily
 from ..numerics.grids import ORDER, trace_grid
 from ..tracing import TRACE_DEFAULTS
+from .branches import crossing, multiplicity_intervals, split_branches
 
 #: A curve point is re-converged at fixed ln(H/d) where |dp/ds| of its unit tangent is at least this
 #: (the curve moves mostly with the depth there); nearer an H/d turning point, on the normal plane.
@@ -353,7 +353,7 @@ class _Extrapolator:
         if to_branch is not None:
             at = crossing(to_branch, ev_pt.values["flow_rate"])
             near = None if at is None else to_branch.points[at[2]]
-        targets = lambda q0: (q0, q0 * (1.0 + sign * overshoot))  # noqa: E731 (the landing feed, the overshoot feed)
+        targets = lambda q0: (q0, q0 * (1.0 + sign * overshoot))
         landing = None
         if near is not None:
             # on the trace grid, located exactly; on the other two, carried there at the fixed depth
@@ -535,7 +535,7 @@ def fine_grid_truth(case, trace, plain, overshoot=0.01, point_indices=None, fact
         if start is None or row["branch_to"] < 0:
             out["jumps"].append(None)
             continue
-        ev_pt, pts = start
+        _, pts = start
         sign = 1.0 if row["kind"] == "feed increase" else -1.0
         branch = by_index[row["branch_to"]]
         near = branch.points[crossing(branch, row["mdot_star"])[2]]

@@ -37,7 +37,8 @@ def inclination(base, theta, overrides=(), hd=(1.0, 30.0), n=N, fixed_step=None)
         # no step adaptation: point positions s = k·Δs do not depend on Newton
         # iteration counts, which could differ in the last bit between machines
         options = dict(ds=fixed_step, ds_max=fixed_step, target_iterations=100)
-    return sweep_inclination(case, theta, hd, n, **options)
+    # as `chute sweep` does it (numerics.richardson = true)
+    return sweep_inclination(case, theta, hd, n, richardson=case.numerics.richardson, **options)
 
 
 def mdot_extrema(res, curve=0):
