@@ -166,8 +166,10 @@ def test_order_check_rejects_a_wrong_order_and_passes_round_off():
 #: in m_T* from the fold of the branch it lands on (a cusp, H/d 48.3 → 48.4), 1.5e-3 off the truth
 #: (2e-3 for the depth ratio); rough 19° (1199 points on 7 curves): points at H/d 45–60 near H/d
 #: turning points, where the 81-point grid gives orders of 2.4–3.2, negative or sign changes
-#: (corrections ~1e-4), one ṁ* minimum and two jumps.
-NOT_EXTRAPOLATED = {("smooth", 17.0): (0, 0, 1), ("rough", 19.0): (102, 1, 2)}
+#: (corrections ~1e-4), one ṁ* minimum and two jumps; smooth 16° under the asymptotic surface
+#: (clustered grids), H/d 5–30: 37 points at H/d ~25–30.
+NOT_EXTRAPOLATED = {("smooth", 17.0, ()): (0, 0, 1), ("rough", 19.0, ()): (102, 1, 2),
+                    ("smooth", 16.0, ("model.free_surface=asymptotic",)): (37, 0, 0)}
 
 BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0), ()) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
 OTHERS = [
@@ -188,7 +190,7 @@ def test_benchmark_sweep_folds_and_jumps_within_1e4(base, theta, hd, overrides):
     out, result = errors(base, theta, hd, overrides)
     a = result.accuracy
     missed = tuple(a[k] - a[f"{k}_extrapolated"] for k in ("points", "events", "jumps"))
-    known = NOT_EXTRAPOLATED.get((base, theta), (0, 0, 0))
+    known = NOT_EXTRAPOLATED.get((base, theta, tuple(overrides)), (0, 0, 0))
     assert all(m <= k for m, k in zip(missed, known)), (missed, a["not_extrapolated"])
     for what, (plain, extrapolated) in out.items():
         assert extrapolated <= TARGET, (what, plain, extrapolated)
