@@ -120,6 +120,9 @@ PROFILE_NFEV = 6
 PROFILE_BETTER = 0.01
 #: Fit residuals: name → column of :func:`chutecli.analysis.compare.compare_points`.
 RESIDUALS = {"distance": "residual", "mdot": "residual_mdot"}
+#: How the local runs get ∂r/∂u: along each point's nearest branch, computed with every full trace
+#: (:func:`local_curves.branch_sensitivities`, no extra parameter sets), or by finite differences.
+DERIVATIVES = ("branch", "differences")
 
 
 @dataclass(frozen=True)
@@ -216,6 +219,13 @@ def _trace_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths
     return lc.trace_for_fit(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
 
 
+def _sens_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options, perturbed, steps,
+               points, delta, keep_branches):
+    """A full trace and the residuals' derivatives along the nearest branches (lite result, branches, J)."""
+    return lc.trace_with_sensitivities(case, theta, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                                       seed_depths, trace_options, delta, keep_branches)
+
+
 def _local_task(case, frame, ref, overrides, grid_points):
     """Residuals near a reference, or None where the local evaluation cannot vouch for them."""
     try:
@@ -251,6 +261,8 @@ class FitEstimate:
     straddled_points: list = field(default_factory=list)  # rows whose derivative avoided a branch switch
     profiles: list = field(default_factory=list)  # per parameter: the profile points computed
     evaluation_counts: dict = field(default_factory=dict)  # full traces, local evaluations, local failures
+    #: per parameter ‖J_branch − J_central‖/‖J_central‖ at the answer (the two derivatives agree: ~1e-2)
+    jacobian_branch_vs_differences: dict = field(default_factory=dict)
 
 
 class Fitter:
@@ -261,10 +273,14 @@ class Fitter:
 
     def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=False):
+                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch"):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"derivatives must be one of {', '.join(DERIVATIVES)}; got {derivatives!r}")
+        # the derivative along the branch is that of the distance residual; 'mdot' is differenced
+        self.derivatives = derivatives if residual == "distance" else "differences"
         self.case, self.frame, self.params = case, frame.reset_index(drop=True), list(params)
         self.H_over_d_range, self.n = tuple(H_over_d_range), int(grid_points)
         self.thetas = sorted(set(float(t) for t in self.frame["theta_deg"]))
@@ -281,7 +297,8 @@ class Fitter:
         self.warm = bool(warm) and residual == "distance"
         self.refs: list = []  # local_curves.Reference, index = its id
         self.rcache: dict = {}  # key -> (residuals, nearest-branch identities, how: "full" | "local")
-        self.counts = {"full": 0, "local": 0, "local_failed": 0}
+        self.counts = {"full": 0, "local": 0, "local_failed": 0, "jacobian_branch": 0, "jacobian_differences": 0}
+        self.sens: dict = {}  # key -> ∂r/∂u along the nearest branches (NaN rows: differenced)
 
     # --- process pool --------------------------------------------------------
     def __enter__(self):
@@ -367,7 +384,20 @@ class Fitter:
             pairs = [(k, th) for k in full for th in self.thetas]
             args = [(self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
                      self.trace_options) for k, th in pairs]
-            got = dict(zip(pairs, self._map(_trace_task, args)))
+            if self.derivatives == "branch":
+                args = [a + self._perturbations(k) + (self._points[th], self.delta, self.warm)
+                        for a, (k, th) in zip(args, pairs)]
+                got3 = dict(zip(pairs, self._map(_sens_task, args)))
+                got = {kt: v[:2] for kt, v in got3.items()}
+                for k in full:
+                    J = np.full((len(self.frame), len(self.params)), np.nan)
+                    for th in self.thetas:
+                        Jt = got3[(k, th)][2]
+                        if Jt is not None:
+                            J[self._rows[th]] = Jt
+                    self.sens[k] = J
+            else:
+                got = dict(zip(pairs, self._map(_trace_task, args)))
             for k in full:
                 self.counts["full"] += 1
                 by_theta = {th: got[(k, th)] for th in self.thetas}
@@ -382,6 +412,29 @@ class Fitter:
                 self.rcache[k] = (rows[self.column].to_numpy(float), ids, "full")
                 self._note(f"{self.evaluations} parameter sets traced in full, {self.counts['local']} near them")
         return [self.rcache[k][:2] for k in keys]
+
+    @property
+    def _points(self):
+        """θ → the data rows at θ (dicts), what a worker needs to differentiate their residuals."""
+        if not hasattr(self, "_points_cache"):
+            self._points_cache = {th: self.frame.iloc[self._rows[th]].to_dict("records") for th in self.thetas}
+        return self._points_cache
+
+    @property
+    def _rows(self):
+        return {th: np.flatnonzero(self.frame["theta_deg"].to_numpy(float) == th) for th in self.thetas}
+
+    def _perturbations(self, key):
+        """(overrides at u + h e_k for each k, the steps h): one-sided, inside the bounds."""
+        u = self.unit_of(key)
+        perturbed, steps = [], []
+        for k in range(len(u)):
+            h = self.diff_step if u[k] + self.diff_step <= 1.0 else -self.diff_step
+            v = u.copy()
+            v[k] += h
+            perturbed.append(overrides_for(self.params, self.values_of(v)))
+            steps.append(h)
+        return perturbed, steps
 
     def _map(self, fn, args):
         """fn(*a) for each a, in order, in the pool when there is one and more than one task."""
@@ -416,7 +469,12 @@ class Fitter:
         return self.residuals(self.values_of(u))
 
     def jacobian(self, u, central=False, info=None, cols=None):
-        """∂r/∂u by finite differences (step ``diff_step`` in the unit box), evaluated together.
+        """∂r/∂u: along the nearest branches (``derivatives="branch"``, not ``central``), else differenced.
+
+        The branch derivative comes with the full trace at u (no more parameter sets); rows it does
+        not cover (a nearest point at a fold end of its branch) and ``central=True`` are differenced
+        (:meth:`differenced_jacobian`): finite differences (step ``diff_step`` in the unit box),
+        evaluated together.
 
         A difference must not straddle a switch of a point's nearest stable branch (the residual
         has a kink or a jump there): per point, a side on which the nearest branch is the one at u
@@ -425,6 +483,29 @@ class Fitter:
         whose derivative had to avoid a switch) and ``J_forward``/``J_backward``.  ``cols``: only
         these columns are computed (the others are zero).
         """
+        u = np.asarray(u, float)
+        cols = list(range(len(u))) if cols is None else list(cols)
+        if self.derivatives == "branch" and not central:
+            key = self._key(self.values_of(u))
+            self.evaluate([list(key)])
+            Jb = self.sens.get(key)
+            if Jb is not None and self.rcache[key][2] == "full":
+                J = np.zeros_like(Jb)
+                J[:, cols] = Jb[:, cols]
+                bad = ~np.all(np.isfinite(J), axis=1)
+                if not bad.any():
+                    self.counts["jacobian_branch"] += 1
+                    return J
+                # a point whose nearest point is a fold end of its branch: differenced (its rows only)
+                Jd = self.differenced_jacobian(u, central, info, cols)
+                J[bad] = Jd[bad]
+                self.counts["jacobian_differences"] += 1
+                return J
+        self.counts["jacobian_differences"] += 1
+        return self.differenced_jacobian(u, central, info, cols)
+
+    def differenced_jacobian(self, u, central=False, info=None, cols=None):
+        """∂r/∂u by branch-aware finite differences (see :meth:`jacobian`)."""
         u = np.asarray(u, float)
         h = self.diff_step
         sets, steps = [], []
@@ -552,7 +633,7 @@ class Fitter:
         warnings = []
         for _ in range(extra_starts):
             best = min(runs, key=lambda r: r["chi2"])
-            J = self.jacobian(best["u"], central=True)
+            J = self.jacobian(best["u"], central=self.derivatives != "branch")
             gain = self.minimum_test(best["u"], J, self.residuals(best["end"]))
             best["gn_gain"] = gain
             if gain > MIN_GAIN:
@@ -579,6 +660,13 @@ class Fitter:
         chi2 = float(r @ r)
         info: dict = {}
         J = self.jacobian(u, central=True, info=info)
+        # the derivative along the branches against the central differences at the answer
+        branch_check = {}
+        if self.sens.get(self._key(values)) is not None:
+            Jbr = self.jacobian(u)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                branch_check = {pp.name: float(np.linalg.norm(Jbr[:, k] - J[:, k]) / np.linalg.norm(J[:, k]))
+                                for k, pp in enumerate(self.params)}
         n, p = J.shape
         dof = max(n - p, 1)
         red = chi2 / dof
@@ -643,7 +731,7 @@ class Fitter:
                        f"{CHI2_95_1:g} x {scale:.4g}; ci95 is the profile interval",
             metrics_start=m_start, metrics_best=m_best, p_value=p_value, warnings=warnings, gauss_newton_gain=gain,
             straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
-            evaluation_counts=dict(self.counts))
+            evaluation_counts=dict(self.counts), jacobian_branch_vs_differences=branch_check)
         return est
 
     def profile(self, k, u_best, chi2_best, thr, su, cov_u, max_nfev):

@@ -404,3 +404,129 @@ def local_residuals(case, frame, ref: Reference, overrides, grid_points):
 def reference_distance(ref: Reference, unit):
     return float(np.max(np.abs(np.asarray(unit, float) - ref.unit)))
 
+
+
+# ---------------------------------------------------------------------------
+# Derivatives of the residuals along the traced branches
+# ---------------------------------------------------------------------------
+
+def _nearest_on_dense(curve: BranchCurve, m0, q0, sm, sq):
+    """(d, P, k, t, segment direction) on the dense polyline of ``curve``: as BranchCurve.nearest, with where."""
+    m, q = curve.dense()
+    X, Y = (m - m0) / sm, (q - q0) / sq
+    ax, ay, bx, by = X[:-1], Y[:-1], X[1:], Y[1:]
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(L2 > 0, -(ax * dx + ay * dy) / L2, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    px, py = ax + t * dx, ay + t * dy
+    d = np.hypot(px, py)
+    k = int(np.argmin(d))
+    return float(d[k]), np.array([px[k], py[k]]), k, float(t[k]), np.array([dx[k], dy[k]]), X.size - 1
+
+
+def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, steps, grid_points, delta=None):
+    """∂r_i/∂u_k of the distance residuals at one inclination, along each point's nearest stable branch.
+
+    r_i = ±d_i, d_i the scaled distance from data point D_i to the nearest point P_i of its nearest
+    stable branch (:func:`chutecli.analysis.compare.compare_points`).  P_i is a minimiser of the
+    distance over the branch, so (envelope theorem) ∂d_i/∂v = n̂_i · ∂P_i/∂v with n̂_i = (P_i − D_i)/d_i
+    in the scaled plane (m_T*/σ_m, ṁ*/σ_q): only the branch's motion normal to itself counts, and it
+    is the motion *of that branch* — the derivative never straddles a switch of the nearest branch.
+    ∂P/∂v comes from the two traced nodes either side of P, each corrected by Newton's method at the
+    perturbed parameters on the hyperplane through it normal to its tangent (at fixed H/d for a node
+    at the range boundary): δ ln m_T*, δ ln ṁ* at the nodes, interpolated linearly in the arclength
+    (the interpolant of compare is in ln m_T*, ln ṁ*).
+
+    ``points`` = rows (dicts) of the data at this inclination; ``perturbed[k]`` the overrides at
+    u + steps[k] e_k.  Returns (residuals, nearest branch, J) with J[i, k] = ∂r_i/∂u_k, NaN in a row
+    whose nearest point is an end of its branch other than a range boundary (a fold end moves along
+    the curve too: the caller differences those) or where a correction failed.
+    """
+    import pandas as pd
+
+    from .compare import branch_curves
+
+    frame = pd.DataFrame(points)
+    rows = compare_points(frame, {float(theta_deg): result}, delta)
+    r = rows["residual"].to_numpy(float)
+    ids = rows["branch_nearest"].to_numpy(int)
+    J = np.zeros((len(points), len(perturbed)))
+    if result is None:
+        return r, ids, J
+    bcs = {c.branch: c for c in branch_curves(result)}
+    by_s = {}
+    for b in branches:
+        for pt in b.points:
+            by_s[(b.index, round(pt.s, 12))] = pt
+        # the located fold shared with the previous branch of the curve starts this one's interpolant
+        by_s.setdefault((b.index, "first"), b.points[0])
+    conts = [_continuation(case, theta_deg, grid_points, ov) for ov in perturbed]
+    moved: dict = {}
+
+    def node_shift(pt, k):
+        key = (id(pt), k)
+        if key not in moved:
+            cont = conts[k]
+            boundary = pt.kind == "boundary"
+            tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
+            res = _correct_on_plane(cont, pt, pt.x, tx, tp, cont._w(pt.x, pt.p))
+            if res is None:
+                moved[key] = None
+            else:
+                g = cont._values(res[0], res[1])
+                moved[key] = (np.log(g["holdup"] / pt.values["holdup"]), np.log(g["flow_rate"] / pt.values["flow_rate"]))
+        return moved[key]
+
+    for i, rec in enumerate(points):
+        b = int(ids[i])
+        if b < 0 or abs(r[i]) >= RESIDUAL_CAP:
+            continue  # no curve, or a capped residual: flat in the parameters
+        c = bcs[b]
+        m0, q0, sm, sq = (float(rec[k]) for k in ("m_T_star", "mdot_star", "m_T_star_err", "mdot_star_err"))
+        d, P, k, t, seg, last = _nearest_on_dense(c, m0, q0, sm, sq)
+        j = min(k // REFINE, c.s.size - 2)
+        w = min(max((k - j * REFINE + t) / REFINE, 0.0), 1.0)
+        nodes = [by_s.get((b, round(float(c.s[j + e]), 12))) for e in (0, 1)]
+        if nodes[0] is None and j == 0:
+            nodes[0] = by_s[(b, "first")]
+        at_end = (k == 0 and t <= 0.0, k == last - 1 and t >= 1.0)
+        if any(n is None for n in nodes) or (at_end[0] and nodes[0].kind != "boundary") \
+                or (at_end[1] and nodes[1].kind != "boundary"):
+            J[i, :] = np.nan
+            continue
+        if d > 1e-12:
+            normal = P / d
+        else:  # on the curve: the normal of the nearest segment, pointing to larger ṁ*
+            normal = np.array([-seg[1], seg[0]]) / max(np.hypot(*seg), 1e-300)
+            normal = normal if normal[1] > 0 or (normal[1] == 0 and normal[0] < 0) else -normal
+        sign = 1.0 if d <= 1e-12 else (1.0 if (P[1] > 0 or (P[1] == 0 and P[0] < 0)) else -1.0)
+        mP, qP = m0 + P[0] * sm, q0 + P[1] * sq
+        for kk in range(len(perturbed)):
+            a, z = node_shift(nodes[0], kk), node_shift(nodes[1], kk)
+            if a is None or z is None:
+                J[i, :] = np.nan
+                break
+            dlm, dlq = (1 - w) * a[0] + w * z[0], (1 - w) * a[1] + w * z[1]
+            J[i, kk] = sign * (normal[0] * mP * dlm / sm + normal[1] * qP * dlq / sq) / steps[kk]
+    return r, ids, J
+
+
+def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                             seed_depths=None, trace_options=None, delta=None, keep_branches=False):
+    """A full trace for the misfit and the residuals' derivatives there (:func:`branch_sensitivities`).
+
+    Returns (lite result or None, branches or None (unless ``keep_branches``), J at this inclination).
+    """
+    from ..case import apply_overrides
+
+    res, branches = trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
+    J = None
+    if res is not None and perturbed:
+        try:
+            J = branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
+                                     branches, points, perturbed, steps, grid_points, delta)[2]
+        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
+            J = None
+    return res, (branches if keep_branches else None), J
