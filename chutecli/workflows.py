@@ -860,7 +860,7 @@ class FitResult(_FormerNames):
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, H_over_d_range=None,
         jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
-        warm: bool = False, *, hd_range=None) -> FitResult:
+        warm: bool = False, derivatives: str = "branch", *, hd_range=None) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -883,6 +883,12 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     warm : bool
         Evaluate parameter sets near a traced one from its states (analysis/local_curves.py) instead
         of tracing again (the ``distance`` residual only; opt-in: not yet measured faster).
+    derivatives : {"branch", "differences"}
+        How the local runs get ∂r/∂u: ``branch`` (default), the derivative of each point's distance
+        along its nearest stable branch, computed with every full trace (no extra parameter sets;
+        rows whose nearest point is a fold end are differenced); ``differences``: branch-aware
+        finite differences (two more parameter sets per Jacobian).  The answer's Jacobian (the
+        intervals) is the central difference either way.
     max_evals : int
         Misfit evaluations per local run.
     residual : {"distance", "mdot"}
@@ -899,12 +905,14 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     DataError, SolverError
     """
     H_over_d_range = _renamed("fit", "H_over_d_range", H_over_d_range, "hd_range", hd_range)
-    from .analysis.fit import RESIDUALS, Fitter, overrides_for, parse_vary
+    from .analysis.fit import DERIVATIVES, RESIDUALS, Fitter, overrides_for, parse_vary
     from .case import apply_overrides
 
     case = checked_arguments("fit", case, grid_points=grid_points)
     if residual not in RESIDUALS:
         raise ArgumentError(f"fit: residual: must be one of {', '.join(RESIDUALS)}; got {residual!r}")
+    if derivatives not in DERIVATIVES:
+        raise ArgumentError(f"fit: derivatives: must be one of {', '.join(DERIVATIVES)}; got {derivatives!r}")
     grid = _positive_int("fit", "grid", grid, lo=0, hi=9)
     design = _positive_int("fit", "design", design, lo=0, hi=256)
     starts = _positive_int("fit", "starts", starts, lo=1, hi=10)
@@ -922,6 +930,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     hd = _data_hd_range("fit", H_over_d_range, case, measured.frame["m_T_star"])
     note = _reporter(progress)
     with Fitter(case, measured.frame, params, hd, grid_points, jobs=jobs, residual=residual, warm=warm,
+                derivatives=derivatives,
                 progress=lambda msg: note(f"fit: {msg}"), scheduler=_scheduler("fit", scheduler, case)) as fitter:
         estimate = fitter.run(grid=grid, starts=starts, max_nfev=max_evals, design=design, profile=bool(profile))
         start_values = [p["start"] for p in estimate.parameters]
@@ -934,7 +943,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
     settings = {"vary": [p.name for p in params], "grid": grid, "design": design, "starts": starts,
                 "max_evals": max_evals, "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step,
-                "profile": bool(profile), "warm_starts": fitter.warm}
+                "profile": bool(profile), "warm_starts": fitter.warm, "derivatives": fitter.derivatives}
     return FitResult(case=case, fitted_case=fitted_case, data=measured, estimate=estimate, points_start=rows_start,
                      points_best=rows_best, curves_start=before, curves_best=after, H_over_d_range=hd,
                      grid_points=int(grid_points), settings=settings)

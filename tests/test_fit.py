@@ -407,3 +407,48 @@ def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_
     print(f"seed {seed}: best {[p['best'] for p in est.parameters]}, chi2 {est.chi2_best:.4g} (truth "
           f"{chi2_truth:.4g}), p {est.p_value:.3g}, warnings {est.warnings}, {est.seconds:.0f} s")
     assert est.chi2_best <= chi2_truth + 1e-6
+
+
+# ---------------------------------------------------------------------------
+# Derivatives along the nearest branch (the local runs' Jacobian)
+# ---------------------------------------------------------------------------
+
+def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case):
+    """∂r/∂u from :func:`local_curves.branch_sensitivities` (envelope theorem on the nearest branch,
+    nodes corrected at u + h e_k) against central differences of full traces (step 2e-3 of the box,
+    an independent evaluation: other nodes, other seeds, the whole tracer), bundled data at 16°,
+    near the answer.  Found 0.7 % (φ′) and 2.5 % (e_w) over both inclinations; the differences
+    themselves carry the traced curves' interpolation noise (~1e-3 of an error bar per point,
+    ÷ 4e-3 ≈ 0.3 per entry of ~50), so the bound is 5 % per column."""
+    from chutecli.analysis import local_curves as lc
+    from chutecli.analysis.compare import compare_points
+    from chutecli.analysis.fit import overrides_for
+
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    frame = ds.frame[ds.frame["theta_deg"] == 16.0].reset_index(drop=True)
+    params = parse_vary("specularity,e_w")
+    u0 = np.array([p.to_unit(v) for p, v in zip(params, (0.3655, 0.8631))])
+
+    def ov(u):
+        return overrides_for(params, [p.from_unit(x) for p, x in zip(params, u)])
+
+    h = 1e-3
+    pert = [ov(u0 + h * np.eye(2)[k]) for k in range(2)]
+    res, _, J = lc.trace_with_sensitivities(smooth_case, 16.0, (1.0, 60.0), N, ov(u0), pert, [h, h],
+                                            frame.to_dict("records"))
+
+    def full(u):
+        got = lc.trace_for_fit(smooth_case, 16.0, (1.0, 60.0), N, ov(u))
+        rows = compare_points(frame, {16.0: got[0]})
+        return rows["residual"].to_numpy(float), rows["branch_nearest"].to_numpy(int)
+
+    r0, b0 = full(u0)
+    assert np.all(np.isfinite(J))
+    for k in range(2):
+        e = 2e-3 * np.eye(2)[k]
+        (rp, bp), (rm, bm) = full(u0 + e), full(u0 - e)
+        assert np.all(bp == b0) and np.all(bm == b0)  # no switch of the nearest branch: differences are valid
+        Jc = (rp - rm) / 4e-3
+        rel = np.linalg.norm(J[:, k] - Jc) / np.linalg.norm(Jc)
+        print(f"column {params[k].name}: |J_branch - J_central| / |J_central| = {rel:.3g}")
+        assert rel < 0.05

@@ -40,12 +40,23 @@ a lower χ² than the best run is a new start.  Work runs in ``jobs``
 processes: all full traces of stage 1 at once, and in stage 2 the
 inclinations and the perturbed parameter sets of each Jacobian together.
 
-*Derivatives.*  J = ∂r/∂u by one-sided differences (step ``diff_step`` = 1e-3
-of the box), per point on a side where the point's nearest stable branch is
-the same as at u (its identity: reference, θ, branch): a difference across
-a switch of the nearest branch measures a kink or a jump, not a slope (the
-old cause of standard errors 3–8× too small).  At the answer both sides are
-computed; columns that differ by more than ``JACOBIAN_MISMATCH`` are flagged.
+*Derivatives.*  In the local runs and the profiles (``derivatives="branch"``,
+the default) J = ∂r/∂u is the derivative of each point's distance along its
+nearest stable branch, computed in the worker with every full trace
+(:func:`local_curves.branch_sensitivities`: the envelope theorem, the two
+traced nodes either side of the nearest point corrected at u + h e_k): it
+cannot straddle a switch of the nearest branch, and it costs no parameter
+set (finite differences cost p more per Jacobian, most of a fit's sets).  A
+point whose nearest point is a fold end of its branch (the end moves along
+the curve too) is differenced.  ``derivatives="differences"``: one-sided
+differences (step ``diff_step`` = 1e-3 of the box), per point on a side
+where the point's nearest stable branch is the same as at u (its identity:
+reference, θ, branch): a difference across a switch of the nearest branch
+measures a kink or a jump, not a slope (the old cause of standard errors
+3–8× too small).  At the answer J is the central difference either way (both
+sides computed; columns that differ by more than ``JACOBIAN_MISMATCH`` are
+flagged), and the branch derivative is compared with it
+(``jacobian_branch_vs_differences``).
 
 The local runs stop when a step is below ``xtol`` = 1e-3 of the unit box
 (relative) or χ² changes by less than ``ftol`` = 1e-6 relative: finer than
@@ -77,7 +88,9 @@ parameters has risen by 3.84 × max(1, χ²_red) (Δχ² of a 95 % interval for
 one parameter, 5.99 would be the joint region of two, not reported): it
 follows the misfit itself, and it is found by the secant method on
 √Δχ² (linear in the parameter for a quadratic misfit) from the Jacobian's
-guess, clipped to the bounds.
+guess, clipped to the bounds; each profile point is re-minimised over the
+other parameters by Gauss–Newton steps from the Jacobian's linear prediction
+until a step promises less than ``PROFILE_GAIN`` (often none is needed).
 Identifiability: the correlation matrix, and the condition number of J
 with unit-norm columns, a scale-free measure of how collinear the
 parameters' effects on the residuals are (for two parameters
@@ -113,8 +126,11 @@ JACOBIAN_MISMATCH = 0.5
 BASIN = 0.15
 PROFILE_ITERATIONS = 4
 PROFILE_FTOL = 0.05
-#: Misfit evaluations of each re-minimisation along a profile (it starts from the linear prediction).
+#: Gauss–Newton steps of each re-minimisation along a profile (it starts from the linear prediction) ...
 PROFILE_NFEV = 6
+#: ... which stops when a step promises less than this decrease of χ² (a tenth of the profile's
+#: tolerance on √Δχ² ≈ 2: Δχ² to 0.05 × 2 √3.84 ≈ 0.2 is what PROFILE_FTOL asks for).
+PROFILE_GAIN = 0.02
 #: A profile point this much below the answer's χ² (more than the interpolation noise of local
 #: evaluations, ~1e-3) means the answer is not the minimum.
 PROFILE_BETTER = 0.01
@@ -734,6 +750,37 @@ class Fitter:
             evaluation_counts=dict(self.counts), jacobian_branch_vs_differences=branch_check)
         return est
 
+    def _minimise_free(self, u, free):
+        """χ² minimised over the ``free`` unit coordinates from u by Gauss–Newton (bounded by clipping).
+
+        Each step costs one parameter set (the branch derivative comes with it; see :meth:`jacobian`);
+        it stops when a step promises less than PROFILE_GAIN or does not lower χ².  From the Jacobian's
+        linear prediction of the profile that is usually the first step: a quadratic misfit needs none.
+        """
+        u = np.asarray(u, float).copy()
+        r = self.residuals(self.values_of(u))
+        c = float(r @ r)
+        for _ in range(PROFILE_NFEV):
+            Jf = self.jacobian(u, cols=free)[:, free]
+            step, *_ = np.linalg.lstsq(Jf, -r, rcond=None)
+            new = u.copy()
+            new[free] = np.clip(u[free] + step, 0.0, 1.0)
+            gain = c - float(np.sum((r + Jf @ (new[free] - u[free])) ** 2))
+            if gain < PROFILE_GAIN:
+                break
+            r2 = self.residuals(self.values_of(new))
+            c2 = float(r2 @ r2)
+            if c2 >= c:
+                half = u.copy()
+                half[free] = 0.5 * (u[free] + new[free])
+                r2 = self.residuals(self.values_of(half))
+                c2 = float(r2 @ r2)
+                if c2 >= c:
+                    break
+                new = half
+            u, r, c = new, r2, c2
+        return u
+
     def profile(self, k, u_best, chi2_best, thr, su, cov_u, max_nfev):
         """Profile-likelihood interval of parameter k: where min over the others of χ² = χ²_best + thr.
 
@@ -754,8 +801,7 @@ class Fitter:
                     guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
                 guess[k] = t
                 guess = np.clip(guess, 0, 1)
-                sol = self.local(self.values_of(guess), PROFILE_NFEV, fixed={k: t})
-                uu = sol.x
+                uu = self._minimise_free(guess, [j for j in range(p) if j != k])
             c = self.chi2(self.values_of(uu))
             pts.append({"u": [float(x) for x in uu], "values": self.values_of(uu), "chi2": c})
             if better is None or c < better[0]:

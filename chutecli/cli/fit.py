@@ -45,6 +45,10 @@ def fit(
     out_dir: out_opt("<case-name>-fit") = None,
     plot: plot_opt("Write fit.png.") = True,
     scheduler: SchedulerOpt = None,
+    derivatives: Annotated[str, typer.Option(
+        "--derivatives", help="How the local runs differentiate the misfit: 'branch' (along each point's nearest "
+                              "stable branch, with every traced set: no extra sets) or 'differences' (finite "
+                              "differences: two more parameter sets per step).")] = "branch",
     strict: Annotated[bool, typer.Option("--strict", help="Exit 1 when the fit is flagged (p < 1e-3, no minimum, "
                                                           "an inconsistent Jacobian, a search failure); the files "
                                                           "are written either way.")] = False,
@@ -59,13 +63,16 @@ def fit(
     and warnings for a poor fit (p < 1e-3), no minimum or a search failure.
     Writes fit.json, fit-points.csv, fitted-case.toml and fit.png.
     """
-    from ..analysis.fit import RESIDUALS, parse_vary
+    from ..analysis.fit import DERIVATIVES, RESIDUALS, parse_vary
 
     case = _load(case_path, set_)
     if scheduler is not None:
         case = _override(case, "--scheduler", f"parallel.scheduler={scheduler}")
     if residual not in RESIDUALS:
         raise typer.BadParameter(f"must be one of {', '.join(RESIDUALS)}; got {residual!r}", param_hint="--residual")
+    if derivatives not in DERIVATIVES:
+        raise typer.BadParameter(f"must be one of {', '.join(DERIVATIVES)}; got {derivatives!r}",
+                                 param_hint="--derivatives")
     try:
         params = parse_vary(vary, bounds or ())
     except ValueError as exc:
@@ -80,13 +87,13 @@ def fit(
         _warn_bases(measured, case)
         err.print(measured.describe(), highlight=False, soft_wrap=True)
         flagged = _fit_into(case, measured, params, (vary, list(bounds or ())), H_over_d_range, grid_points, jobs, residual, grid,
-                            starts, max_evals, target, plot, design)
+                            starts, max_evals, target, plot, design, derivatives)
     if strict and flagged:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
 def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, jobs, residual, grid, starts, max_evals, target,
-              plot, design=8):
+              plot, design=8, derivatives="branch"):
     from ..workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(measured.frame)} points …"
@@ -97,7 +104,7 @@ def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, 
         try:
             fitted = fit_to(case, measured, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
                             grid_points=grid_points, H_over_d_range=H_over_d_range, jobs=jobs, progress=note,
-                            design=design)
+                            design=design, derivatives=derivatives)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:
