@@ -253,6 +253,7 @@ def fit_summary(case, data, fit, H_over_d_range, grid_points, settings):
         "straddled_points": list(getattr(fit, "straddled_points", [])),
         "profiles": list(getattr(fit, "profiles", [])),
         "evaluation_counts": dict(getattr(fit, "evaluation_counts", {})),
+        "jacobian_branch_vs_differences": dict(getattr(fit, "jacobian_branch_vs_differences", {})),
         "coarse_grid": fit.grid, "local_runs": fit.starts, "evaluations": fit.evaluations, "seconds": fit.seconds,
         "metrics_start": fit.metrics_start, "metrics_best": fit.metrics_best,
         "chutecli_version": __version__,
