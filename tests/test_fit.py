@@ -417,9 +417,12 @@ def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case
     """∂r/∂u from :func:`local_curves.branch_sensitivities` (envelope theorem on the nearest branch,
     nodes corrected at u + h e_k) against central differences of full traces (step 2e-3 of the box,
     an independent evaluation: other nodes, other seeds, the whole tracer), bundled data at 16°,
-    near the answer.  Found 0.7 % (φ′) and 2.5 % (e_w) over both inclinations; the differences
-    themselves carry the traced curves' interpolation noise (~1e-3 of an error bar per point,
-    ÷ 4e-3 ≈ 0.3 per entry of ~50), so the bound is 5 % per column."""
+    near the answer.  Found 0.7 % (φ′) and 3.5 % (e_w) at 16° (0.7 %, 2.5 % over both inclinations);
+    the differences carry the traced curves' interpolation noise (~1e-3 of an error bar per point,
+    ÷ 4e-3 ≈ 0.3 per entry of ~50) and the branch derivative interpolates the nodes' shifts linearly
+    where compare's interpolant is PCHIP (one point next to the lower fold at 16° differs by 5 %).
+    The local runs need a direction, not the covariance (that is the central difference at the
+    answer): the bound is 5 % per column."""
     from chutecli.analysis import local_curves as lc
     from chutecli.analysis.compare import compare_points
     from chutecli.analysis.fit import overrides_for
