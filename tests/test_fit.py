@@ -455,3 +455,20 @@ def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case
         rel = np.linalg.norm(J[:, k] - Jc) / np.linalg.norm(Jc)
         print(f"column {params[k].name}: |J_branch - J_central| / |J_central| = {rel:.3g}")
         assert rel < 0.05
+
+
+def test_a_second_run_in_the_first_runs_basin_stops_there():
+    """One quadratic basin, two starts from distinct design points: the second run stops when it comes
+    within JOIN of the first's end (no lower χ²), and the answer is the exact least-squares one."""
+    from chutecli.analysis.fit import JOIN
+
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    est = _Analytic(fn, params, len(x)).run(grid=0, starts=2, design=8, max_nfev=30, profile=False)
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    assert [p["best"] for p in est.parameters] == pytest.approx(coef, abs=1e-4)
+    first, second = est.starts[:2]
+    assert second["status"] == -10 and "joined" in second["message"]
+    u1, u2 = (np.array([p.to_unit(v) for p, v in zip(params, r["end"])]) for r in (first, second))
+    assert np.max(np.abs(u1 - u2)) <= JOIN and second["chi2"] >= first["chi2"]

@@ -33,7 +33,9 @@ cell centres per parameter, in the unit box of the bounds) and at ``design``
 points of a scrambled Sobol sequence (space-filling).  Stage 2 runs
 :func:`scipy.optimize.least_squares` (trust-region reflective, bounded) from
 the ``starts`` best points in *distinct basins* (a point within ``BASIN`` of
-a better chosen one is skipped).  Then, up to ``extra_starts`` times: a run
+a better chosen one is skipped); a run that comes within ``JOIN`` of an
+earlier run's end with no lower χ² is stopped there (it can only reach the
+same minimum).  Then, up to ``extra_starts`` times: a run
 whose end fails the gradient test (a Gauss–Newton step would still lower χ²
 by more than ``MIN_GAIN``) is continued from its end, and a design point with
 a lower χ² than the best run is a new start.  Work runs in ``jobs``
@@ -124,6 +126,9 @@ MIN_GAIN = 0.5
 JACOBIAN_MISMATCH = 0.5
 #: Two design points closer than this (max norm in the unit box) are one basin for the starts.
 BASIN = 0.15
+#: A local run that comes this close (max norm, unit box) to an earlier run's end, with no lower χ²,
+#: is stopped: it is in that run's basin (~1 standard error of φ′ on the bundled data).
+JOIN = 0.01
 PROFILE_ITERATIONS = 4
 PROFILE_FTOL = 0.05
 #: Gauss–Newton steps of each re-minimisation along a profile (it starts from the linear prediction) ...
@@ -592,13 +597,19 @@ class Fitter:
         return [{"values": [float(v) for v in s], "chi2": c, "is_start": i == 0, "kind": kind}
                 for i, (s, c, kind) in enumerate(zip(sets, chi, kinds))]
 
-    def local(self, values0, max_nfev=30, fixed=None):
-        """Bounded least squares from ``values0``; ``fixed`` = {index: unit value} holds parameters."""
+    def local(self, values0, max_nfev=30, fixed=None, watch=None):
+        """Bounded least squares from ``values0``; ``fixed`` = {index: unit value} holds parameters;
+        ``watch(u, r)`` is called after each misfit evaluation (it may raise to stop the run)."""
         from scipy.optimize import least_squares
 
         u0 = np.clip(self.unit_of(values0), 1e-9, 1 - 1e-9)
         if not fixed:
-            return least_squares(self._r_unit, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
+            def fun(u):
+                r = self._r_unit(u)
+                if watch is not None:
+                    watch(u, r)
+                return r
+            return least_squares(fun, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
                                  x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol, xtol=self.xtol, gtol=1e-10)
         free = [k for k in range(len(u0)) if k not in fixed]
 
@@ -615,9 +626,26 @@ class Fitter:
         sol.x = full(sol.x)
         return sol
 
-    def _run_from(self, v0, max_nfev, why):
+    def _run_from(self, v0, max_nfev, why, others=()):
+        """A local run from v0; it stops early where it comes within JOIN of the end of one of the
+        ``others`` (earlier runs) with no lower χ²: from there it can only reach the same minimum."""
         self._note(f"least squares from {', '.join(f'{p.name}={v:.4g}' for p, v in zip(self.params, v0))} ({why})")
-        sol = self.local(v0, max_nfev)
+        ends = [(np.asarray(o["u"], float), o["chi2"], i) for i, o in enumerate(others)]
+        seen = {"n": 0}
+
+        def watch(u, r):
+            seen["n"] += 1
+            c = float(r @ r)
+            for uo, co, i in ends:
+                if np.max(np.abs(np.asarray(u) - uo)) <= JOIN and c >= co - 1e-9:
+                    raise _Joined(np.array(u, float), c, i)
+
+        try:
+            sol = self.local(v0, max_nfev, watch=watch if ends else None)
+        except _Joined as j:
+            return {"start": list(v0), "end": self.values_of(j.u), "chi2": j.chi2, "nfev": seen["n"], "njev": 0,
+                    "status": -10, "message": f"joined the basin of local run {j.run + 1} (within {JOIN:g} of its "
+                                              f"end, no lower chi2): stopped", "why": why, "u": j.u}
         return {"start": list(v0), "end": self.values_of(sol.x), "chi2": float(2 * sol.cost), "nfev": int(sol.nfev),
                 "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message), "why": why,
                 "u": sol.x}
@@ -644,7 +672,9 @@ class Fitter:
                 chosen.append(row["values"])
             if len(chosen) >= max(1, starts):
                 break
-        runs = [self._run_from(v0, max_nfev, "design") for v0 in chosen]
+        runs = []
+        for v0 in chosen:
+            runs.append(self._run_from(v0, max_nfev, "design", others=runs))
         # a run that stopped before a minimum (the gradient test fails) is continued from where it stopped
         warnings = []
         for _ in range(extra_starts):
@@ -839,6 +869,14 @@ class Fitter:
         pp = self.params[k]
         lo, hi = pp.from_unit(min(ends)), pp.from_unit(max(ends))
         return lo, hi, {"name": pp.name, "points": pts}, (better if better is not None else None)
+
+
+class _Joined(Exception):
+    """A local run reached the basin of an earlier one (see :meth:`Fitter._run_from`)."""
+
+    def __init__(self, u, chi2, run):
+        super().__init__(run)
+        self.u, self.chi2, self.run = u, chi2, run
 
 
 def _chi2_sf(x, dof):
