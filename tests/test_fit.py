@@ -401,7 +401,7 @@ def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_
     from chutecli.analysis.curves import hd_range_for
 
     hd = hd_range_for(ds.frame["m_T_star"], smooth_case)
-    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2, warm=True) as f:
+    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2) as f:  # chute fit's defaults
         est = f.run(grid=3, starts=2, design=8, max_nfev=25)
         chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
     print(f"seed {seed}: best {[p['best'] for p in est.parameters]}, chi2 {est.chi2_best:.4g} (truth "

@@ -9,9 +9,11 @@ Binomial(n, 0.95) for each parameter and each interval kind (profile, Jacobian),
 search fails silently: χ² at the answer is never above χ² at the truth (a failure the fit
 flags in its warnings is still counted as a failure here).
 
-Also a driver: ``python tests/test_fit_coverage.py [N_SETS] [JOBS]`` prints the table
+Also a driver: ``python tests/test_fit_coverage.py [N_SETS] [JOBS] [OUT.json]`` prints the table
 (coverage per interval kind, bias, observed sd against the mean reported stderr, search
-failures, time per fit).
+failures, time per fit) and writes each fit as it finishes and the table to OUT.json
+(default benchmarks/results-fit-coverage.json); run again, it resumes (fits already in
+OUT.json are not repeated).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ def one_fit(case, seed, jobs=2):
     frame = make_synthetic(truth, [16.0, 17.0], 8, 0.05, seed, grid_points=N, H_over_d_range=HD)
     hd = hd_range_for(frame["m_T_star"], case)
     t0 = time.perf_counter()
-    with Fitter(case, frame, parse_vary("specularity,e_w"), hd, N, jobs=jobs, warm=True) as f:
+    with Fitter(case, frame, parse_vary("specularity,e_w"), hd, N, jobs=jobs) as f:  # chute fit's defaults
         est = f.run(grid=3, starts=2, design=8, max_nfev=25)
         chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
     return {"seed": seed, "est": est, "chi2_truth": chi2_truth, "seconds": time.perf_counter() - t0}
@@ -84,13 +86,45 @@ def test_coverage_of_the_intervals(smooth_case):
 if __name__ == "__main__":
     from chutecli.case import load_case
 
+    import json
+    import os
+    from types import SimpleNamespace
+
+    root = Path(__file__).resolve().parents[1]
     count = int(sys.argv[1]) if len(sys.argv) > 1 else 50
     jobs = int(sys.argv[2]) if len(sys.argv) > 2 else 2
-    case = load_case(Path(__file__).resolve().parents[1] / "cases" / "jnj1990-smooth.toml")
-    fits = []
+    out = Path(sys.argv[3]) if len(sys.argv) > 3 else root / "benchmarks" / "results-fit-coverage.json"
+    case = load_case(root / "cases" / "jnj1990-smooth.toml")
+    saved = json.loads(out.read_text()) if out.exists() else {"fits": []}
+    done = {int(f["seed"]): f for f in saved["fits"]}
+
+    def as_fit(d):
+        est = SimpleNamespace(parameters=d["parameters"], chi2_best=d["chi2_best"])
+        return {"seed": d["seed"], "est": est, "chi2_truth": d["chi2_truth"], "seconds": d["seconds"]}
+
+    def save(records, rows=None, failures=None):
+        body = {"truth": TRUE, "N": N, "noise": 0.05, "points_per_inclination": 8, "thetas": [16.0, 17.0],
+                "jobs": jobs, "load_1min_at_end": os.getloadavg()[0], "fits": records}
+        if rows is not None:
+            body.update(table=rows, search_failures=failures,
+                        mean_seconds_per_fit=float(np.mean([r["seconds"] for r in records])))
+        out.write_text(json.dumps(body, indent=1, default=float))
+
+    records, fits = [], []
     for i in range(count):
-        f = one_fit(case, FIRST_SEED + i, jobs)
+        seed = FIRST_SEED + i
+        if seed in done:
+            records.append(done[seed])
+            fits.append(as_fit(done[seed]))
+            continue
+        f = one_fit(case, seed, jobs)
         e = f["est"]
+        records.append({"seed": seed, "chi2_best": e.chi2_best, "chi2_truth": f["chi2_truth"], "p_value": e.p_value,
+                        "seconds": f["seconds"], "warnings": e.warnings, "evaluation_counts": e.evaluation_counts,
+                        "load_1min": os.getloadavg()[0],
+                        "parameters": [{k: p[k] for k in ("name", "best", "stderr", "stderr_scaled", "ci95_profile",
+                                                          "ci95_jacobian", "ci95_unscaled")} for p in e.parameters]})
+        save(records)
         print(f"seed {f['seed']}: {[round(p['best'], 4) for p in e.parameters]} chi2 {e.chi2_best:.4g} "
               f"(truth {f['chi2_truth']:.4g}) p {e.p_value:.3g} profile {[p['ci95_profile'] for p in e.parameters]} "
               f"jacobian {[p['ci95_jacobian'] for p in e.parameters]} warnings {e.warnings} {f['seconds']:.0f} s "
@@ -100,3 +134,4 @@ if __name__ == "__main__":
     for r in rows:
         print(r)
     print(f"search failures: {failures}; mean time per fit {np.mean([f['seconds'] for f in fits]):.0f} s")
+    save(records, rows, failures)
