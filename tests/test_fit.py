@@ -472,3 +472,24 @@ def test_a_second_run_in_the_first_runs_basin_stops_there():
     assert second["status"] == -10 and "joined" in second["message"]
     u1, u2 = (np.array([p.to_unit(v) for p, v in zip(params, r["end"])]) for r in (first, second))
     assert np.max(np.abs(u1 - u2)) <= JOIN and second["chi2"] >= first["chi2"]
+
+
+def test_profiles_find_their_first_points_prefetched():
+    """The profiles' first points (and their first Gauss-Newton steps) are evaluated in one batch
+    beforehand, so that the workers trace them together; the profiles then find them cached."""
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    calls = []
+    orig = f.evaluate
+
+    def spy(value_sets, full=False):
+        calls.append([f._key(v) for v in value_sets])
+        return orig(value_sets, full)
+
+    f.evaluate = spy
+    est = f.run(grid=2, starts=1, design=4, max_nfev=30)
+    # the first point of both profiles (on a quadratic misfit the linear prediction itself: no
+    # Gauss-Newton step promises anything) were evaluated in one call, before the profiles ran
+    firsts = {tuple(float(v) for v in prof["points"][0]["values"]) for prof in est.profiles}
+    assert len(firsts) == 2 and any(firsts <= set(c) for c in calls)

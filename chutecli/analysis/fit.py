@@ -752,6 +752,7 @@ class Fitter:
         profiles = []
         if profile:
             thr = CHI2_95_1 * scale
+            self._prefetch_profiles(u, cov_u, math.sqrt(scale))
             for k, pp in enumerate(self.params):
                 su = math.sqrt(cov_u[k, k]) if np.isfinite(cov_u[k, k]) and cov_u[k, k] > 0 else 0.05
                 lo, hi, pts, better = self.profile(k, u, chi2, thr, su * math.sqrt(scale), cov_u, max_nfev)
@@ -779,6 +780,43 @@ class Fitter:
             straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
             evaluation_counts=dict(self.counts), jacobian_branch_vs_differences=branch_check)
         return est
+
+    def _profile_guess(self, k, u_best, t, cov_u):
+        """The Jacobian's linear prediction of the profile of parameter k at u_k = t."""
+        guess = np.asarray(u_best, float).copy()
+        if np.isfinite(cov_u).all() and cov_u[k, k] > 0:
+            guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
+        guess[k] = t
+        return np.clip(guess, 0, 1)
+
+    def _prefetch_profiles(self, u_best, cov_u, sqrt_scale):
+        """The first point of every profile side and its first Gauss–Newton step, evaluated together
+        (the profiles then find them cached): 2p parameter sets per batch instead of one at a time,
+        so the workers are busy (the two inclinations' traces differ in cost ~2×)."""
+        p = len(u_best)
+        if p < 2:
+            return
+        guesses = []
+        for k in range(p):
+            su = math.sqrt(cov_u[k, k]) if np.isfinite(cov_u[k, k]) and cov_u[k, k] > 0 else 0.05
+            for sgn in (-1, +1):
+                su_s = su * sqrt_scale  # as the profile computes it: the same floats hit the cache
+                t = float(np.clip(u_best[k] + sgn * Z95 * su_s, 0.0, 1.0))
+                if t != u_best[k]:
+                    guesses.append((k, self._profile_guess(k, u_best, t, cov_u)))
+        self.evaluate([self.values_of(g) for _, g in guesses])
+        steps = []
+        for k, g in guesses:
+            free = [j for j in range(p) if j != k]
+            r = self.residuals(self.values_of(g))
+            Jf = self.jacobian(g, cols=free)[:, free]
+            step, *_ = np.linalg.lstsq(Jf, -r, rcond=None)
+            new = g.copy()
+            new[free] = np.clip(g[free] + step, 0.0, 1.0)
+            if float(r @ r) - float(np.sum((r + Jf @ (new[free] - g[free])) ** 2)) >= PROFILE_GAIN:
+                steps.append(new)
+        if steps:
+            self.evaluate([self.values_of(g) for g in steps])
 
     def _minimise_free(self, u, free):
         """χ² minimised over the ``free`` unit coordinates from u by Gauss–Newton (bounded by clipping).
@@ -826,12 +864,7 @@ class Fitter:
             if p == 1:
                 uu = np.array([t])
             else:
-                guess = u_best.copy()
-                if np.isfinite(cov_u).all() and cov_u[k, k] > 0:
-                    guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
-                guess[k] = t
-                guess = np.clip(guess, 0, 1)
-                uu = self._minimise_free(guess, [j for j in range(p) if j != k])
+                uu = self._minimise_free(self._profile_guess(k, u_best, t, cov_u), [j for j in range(p) if j != k])
             c = self.chi2(self.values_of(uu))
             pts.append({"u": [float(x) for x in uu], "values": self.values_of(uu), "chi2": c})
             if better is None or c < better[0]:
