@@ -259,6 +259,44 @@ def _continuation(case, theta_deg, grid_points, overrides):
     return Continuation(family, **{**TRACE_DEFAULTS, "tol": c.numerics.tolerance})
 
 
+def _corrected_point(cont, pt):
+    """One traced node corrected at ``cont``'s parameters (on its tangent hyperplane), with its new
+    tangent and slopes, or None."""
+    boundary = pt.kind == "boundary"
+    tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
+    w = cont._w(pt.x, pt.p)
+    res = _correct_on_plane(cont, pt, pt.x, tx, tp, w)
+    if res is None:
+        return None
+    x, p, lin = res
+    if boundary:
+        ntx, ntp = cont.tangent(x, p, ref=(pt.tangent_x, pt.tangent_p))
+    else:
+        rhs = np.zeros(x.size + 1)
+        rhs[-1] = 1.0
+        ntx, ntp = cont._normalise(*lin.solve(rhs), w, (pt.tangent_x, pt.tangent_p))
+    return cont.point(x, p, ntx, ntp, pt.s, 0, pt.kind)
+
+
+def _moved_fold(cont, lefts, fold, rights):
+    """The fold ``fold`` (an event node; ``lefts``/``rights`` the traced nodes before/after it, nearest
+    first) located again at ``cont``'s parameters: the neighbours corrected there, the one sign change
+    of the slope among them located by the tracer's event locator.  The tracer puts a node close to a
+    fold, so the fold can move past it: a second node each side is tried.  None if no single change."""
+    name = fold.kind.split(":", 1)[1]
+    for width in (1, 2):
+        row = [*reversed(lefts[:width]), *rights[:width]]
+        got = [_corrected_point(cont, pt) for pt in row]
+        if any(g is None for g in got):
+            return None
+        sg = [np.sign(g.slopes[name]) for g in got]
+        change = [j for j in range(len(sg) - 1) if sg[j] * sg[j + 1] < 0]
+        if len(change) == 1 and 0 not in sg:
+            j = change[0]
+            return cont._locate(got[j], got[j + 1], name)
+    return None
+
+
 def _correct_piece(cont, piece: Piece):
     """The piece's nodes corrected at the new parameters (continuation Points with new tangents)."""
     out = []
@@ -441,8 +479,10 @@ def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, s
 
     ``points`` = rows (dicts) of the data at this inclination; ``perturbed[k]`` the overrides at
     u + steps[k] e_k.  Returns (residuals, nearest branch, J) with J[i, k] = ∂r_i/∂u_k, NaN in a row
-    whose nearest point is an end of its branch other than a range boundary (a fold end moves along
-    the curve too: the caller differences those) or where a correction failed.
+    whose nearest point could not be followed (a correction failed, a fold that left its neighbours).
+    A nearest point at a *fold end* of its branch moves along the curve too: there ∂P/∂v is the
+    motion of the fold itself, located again at the perturbed parameters between its two corrected
+    neighbours (the tracer's event locator); at a range end (fixed H/d) the corrected end node's.
     """
     import pandas as pd
 
@@ -457,6 +497,7 @@ def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, s
         return r, ids, J
     bcs = {c.branch: c for c in branch_curves(result)}
     by_s = {}
+    by_index = {b.index: b for b in branches}
     for b in branches:
         for pt in b.points:
             by_s[(b.index, round(pt.s, 12))] = pt
@@ -492,9 +533,16 @@ def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, s
         if nodes[0] is None and j == 0:
             nodes[0] = by_s[(b, "first")]
         at_end = (k == 0 and t <= 0.0, k == last - 1 and t >= 1.0)
-        if any(n is None for n in nodes) or (at_end[0] and nodes[0].kind != "boundary") \
-                or (at_end[1] and nodes[1].kind != "boundary"):
+        if any(n is None for n in nodes):
             J[i, :] = np.nan
+            continue
+        fold = None  # (left, fold node, right) when the nearest point is a fold end of the branch
+        for side, node in ((0, nodes[0]), (1, nodes[1])):
+            if at_end[side] and node.kind.startswith("event:"):
+                fold = _fold_neighbours(by_index, by_index[b], node, side)
+                if fold is None:
+                    J[i, :] = np.nan
+        if not np.all(np.isfinite(J[i])):
             continue
         if d > 1e-12:
             normal = P / d
@@ -504,6 +552,18 @@ def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, s
         sign = 1.0 if d <= 1e-12 else (1.0 if (P[1] > 0 or (P[1] == 0 and P[0] < 0)) else -1.0)
         mP, qP = m0 + P[0] * sm, q0 + P[1] * sq
         for kk in range(len(perturbed)):
+            if fold is not None:
+                key = ("fold", id(fold[1]), kk)
+                if key not in moved:
+                    ev = _moved_fold(conts[kk], *fold)
+                    moved[key] = None if ev is None else (np.log(ev.values["holdup"] / fold[1].values["holdup"]),
+                                                          np.log(ev.values["flow_rate"] / fold[1].values["flow_rate"]))
+                if moved[key] is None:
+                    J[i, :] = np.nan
+                    break
+                dlm, dlq = moved[key]
+                J[i, kk] = sign * (normal[0] * mP * dlm / sm + normal[1] * qP * dlq / sq) / steps[kk]
+                continue
             a, z = node_shift(nodes[0], kk), node_shift(nodes[1], kk)
             if a is None or z is None:
                 J[i, :] = np.nan
@@ -511,6 +571,21 @@ def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, s
             dlm, dlq = (1 - w) * a[0] + w * z[0], (1 - w) * a[1] + w * z[1]
             J[i, kk] = sign * (normal[0] * mP * dlm / sm + normal[1] * qP * dlq / sq) / steps[kk]
     return r, ids, J
+
+
+def _fold_neighbours(by_index, b, node, side):
+    """(left, fold, right): the traced nodes either side of the fold ``node`` that ends branch ``b``
+    at its start (side 0) or its end (side 1); the other side is the neighbouring branch of the curve."""
+    other = by_index.get(b.index - 1 if side == 0 else b.index + 1)
+    if other is None or other.curve != b.curve or len(other.points) < 2 or len(b.points) < 2:
+        return None
+    if side == 0:
+        if other.points[-1] is not node:
+            return None
+        return other.points[-2::-1][:2], node, b.points[1:3]
+    if other.points[0] is not node:
+        return None
+    return b.points[-2::-1][:2], node, other.points[1:3]
 
 
 def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overrides, perturbed, steps, points,
