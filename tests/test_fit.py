@@ -413,7 +413,7 @@ def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_
 # Derivatives along the nearest branch (the local runs' Jacobian)
 # ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("at", [(0.3655, 0.8631), (0.36, 0.85)])
+@pytest.mark.parametrize("at", [(0.3655, 0.8631), (0.3664, 0.8575)])
 def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case, at):
     """∂r/∂u from :func:`local_curves.branch_sensitivities` (envelope theorem on the nearest branch,
     nodes corrected at u + h e_k) against central differences of full traces (step 2e-3 of the box,
@@ -423,7 +423,7 @@ def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case
     ÷ 4e-3 ≈ 0.3 per entry of ~50) and the branch derivative interpolates the nodes' shifts linearly
     where compare's interpolant is PCHIP (one point next to the lower fold at 16° differs by 5 %).
     The local runs need a direction, not the covariance (that is the central difference at the
-    answer): the bound is 5 % per column.  At (0.36, 0.85) the nearest point of the 4th point is the
+    answer): the bound is 5 % per column.  At (0.3664, 0.8575) the nearest point of the 4th point is the
     fold that ends its branch (the fold moves past its traced neighbour: located again between the
     next ones): found 0.5 % and 2.2 % per column, that row -452 against -450 and 694 against 680."""
     from chutecli.analysis import local_curves as lc

@@ -41,6 +41,15 @@ appears within that distance.
 The residuals agree with those of a full trace at v to the accuracy of the
 interpolant of the traced curve (different nodes): ~1e-4 in units of the
 error bars on the bundled data (tests/test_fit.py).
+
+*Derivatives along the branch* (:func:`branch_sensitivities`, what the fit's
+local runs use by default): with a full trace, the derivative of each
+point's distance residual with respect to the fitted parameters, from the
+envelope theorem on its nearest stable branch and the traced nodes either
+side of the nearest point corrected at u + h e_k (the same plane corrector);
+a nearest point at a fold end follows the fold, located again.  No parameter
+set beyond the traced one is needed, and the derivative is that of one
+branch, never a difference across a switch of branch.
 """
 
 from __future__ import annotations
