@@ -153,6 +153,7 @@ def test_compare_and_its_files(tmp_path):
     ("compare", {"data": "no-such.csv"}, chutecli.DataError, "no-such.csv: no such file"),
     ("fit", {"data": DATA, "vary": "bogus"}, ArgumentError, "fit: vary"),
     ("fit", {"data": DATA, "residual": "x"}, ArgumentError, "fit: residual"),
+    ("fit", {"data": DATA, "derivatives": "x"}, ArgumentError, "fit: derivatives"),
     ("fit", {"data": DATA, "grid": 99}, ArgumentError, "fit: grid"),
 ])
 def test_every_function_rejects_a_bad_argument_before_any_work(monkeypatch, function, kwargs, error, text):
