@@ -47,14 +47,18 @@ def run_fit(root, extra, jobs, tmp):
     if proc.returncode != 0:
         res["stderr_tail"] = proc.stderr[-2000:]
         return res
-    fit = json.loads((out / "fit.json").read_text())
-    res.update(evaluations=fit["evaluations"], evaluation_counts=fit.get("evaluation_counts"),
-               chi2=fit["misfit"]["chi2_best"] if isinstance(fit.get("misfit"), dict) else None,
-               warnings=fit.get("warnings"),
-               parameters={p["name"]: {"best": p["best"], "ci95": p["ci95"], "ci95_jacobian": p.get("ci95_jacobian"),
-                                       "stderr": p["stderr"]} for p in fit["parameters"]})
+    res.update(summarise(json.loads((out / "fit.json").read_text())))
     shutil.rmtree(out.parent, ignore_errors=True)
     return res
+
+
+def summarise(fit):
+    """What is compared from a fit.json: sets traced, χ², warnings, each parameter's answer and intervals."""
+    return {"evaluations": fit["evaluations"], "evaluation_counts": fit.get("evaluation_counts"),
+            "chi2": fit["misfit"]["chi2_best"], "p_value": fit["misfit"].get("p_value"),
+            "warnings": fit.get("warnings"),
+            "parameters": {p["name"]: {"best": p["best"], "ci95": p["ci95"], "ci95_jacobian": p.get("ci95_jacobian"),
+                                       "stderr": p["stderr"]} for p in fit["parameters"]}}
 
 
 def main():
