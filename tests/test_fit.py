@@ -393,8 +393,9 @@ def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_
     """χ² at the answer is never above χ² at the true parameters (the old search reported
     753 vs 28.9, 877 vs 18.4, 79.5 vs 35.1 and 31.3 vs 26.0 for these seeds, and the search of
     issue 20's first round still 35.97 vs 35.12 for 119).  Found with the branch derivatives:
-    106: 22.77 vs 28.82 (φ′ 0.365, e_w 0.859), 119: 34.08 vs 35.12 (0.344, 0.845), both flagged
-    for an inconsistent Jacobian at the answer (a branch switch next to it)."""
+    106: 22.77 vs 28.82 (φ′ 0.365, e_w 0.859), 114: 23.28 vs 26.00 (0.353, 0.856), 117: 14.90 vs
+    18.37 (0.360, 0.857), 119: 34.08 vs 35.12 (0.344, 0.845); 106 and 119 flagged for an
+    inconsistent Jacobian at the answer (a branch switch next to it)."""
     from chutecli.data import read_curve_data as read
 
     frame = synthetic_like_bundled(smooth_case, seed)
