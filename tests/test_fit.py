@@ -391,7 +391,11 @@ def synthetic_like_bundled(case, seed):
 @pytest.mark.parametrize("seed", [106, 114, 117, 119])
 def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_case, seed):
     """χ² at the answer is never above χ² at the true parameters (the old search reported
-    753 vs 28.9, 877 vs 18.4, 79.5 vs 35.1 and 31.3 vs 26.0 for these seeds)."""
+    753 vs 28.9, 877 vs 18.4, 79.5 vs 35.1 and 31.3 vs 26.0 for these seeds, and the search of
+    issue 20's first round still 35.97 vs 35.12 for 119).  Found with the branch derivatives:
+    106: 22.77 vs 28.82 (φ′ 0.365, e_w 0.859), 114: 23.28 vs 26.00 (0.353, 0.856), 117: 14.90 vs
+    18.37 (0.360, 0.857), 119: 34.08 vs 35.12 (0.344, 0.845); 106 and 119 flagged for an
+    inconsistent Jacobian at the answer (a branch switch next to it)."""
     from chutecli.data import read_curve_data as read
 
     frame = synthetic_like_bundled(smooth_case, seed)
@@ -401,9 +405,98 @@ def test_search_reaches_the_global_minimum_on_the_old_failures(tmp_path, smooth_
     from chutecli.analysis.curves import hd_range_for
 
     hd = hd_range_for(ds.frame["m_T_star"], smooth_case)
-    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2, warm=True) as f:
+    with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), hd, N, jobs=2) as f:  # chute fit's defaults
         est = f.run(grid=3, starts=2, design=8, max_nfev=25)
         chi2_truth = f.chi2([TRUE["specularity"], TRUE["e_w"]], full=True)
     print(f"seed {seed}: best {[p['best'] for p in est.parameters]}, chi2 {est.chi2_best:.4g} (truth "
           f"{chi2_truth:.4g}), p {est.p_value:.3g}, warnings {est.warnings}, {est.seconds:.0f} s")
     assert est.chi2_best <= chi2_truth + 1e-6
+
+
+# ---------------------------------------------------------------------------
+# Derivatives along the nearest branch (the local runs' Jacobian)
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("at", [(0.3655, 0.8631), (0.3664, 0.8575)])
+def test_branch_derivatives_equal_central_differences_of_full_traces(smooth_case, at):
+    """∂r/∂u from :func:`local_curves.branch_sensitivities` (envelope theorem on the nearest branch,
+    nodes corrected at u + h e_k) against central differences of full traces (step 2e-3 of the box,
+    an independent evaluation: other nodes, other seeds, the whole tracer), bundled data at 16°,
+    near the answer.  Found 0.7 % (φ′) and 3.5 % (e_w) at 16° (0.7 %, 2.5 % over both inclinations);
+    the differences carry the traced curves' interpolation noise (~1e-3 of an error bar per point,
+    ÷ 4e-3 ≈ 0.3 per entry of ~50) and the branch derivative interpolates the nodes' shifts linearly
+    where compare's interpolant is PCHIP (one point next to the lower fold at 16° differs by 5 %).
+    The local runs need a direction, not the covariance (that is the central difference at the
+    answer): the bound is 5 % per column.  At (0.3664, 0.8575) the nearest point of the 4th point is the
+    fold that ends its branch (the fold moves past its traced neighbour: located again between the
+    next ones): found 0.5 % and 2.2 % per column, that row -452 against -450 and 694 against 680."""
+    from chutecli.analysis import local_curves as lc
+    from chutecli.analysis.compare import compare_points
+    from chutecli.analysis.fit import overrides_for
+
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    frame = ds.frame[ds.frame["theta_deg"] == 16.0].reset_index(drop=True)
+    params = parse_vary("specularity,e_w")
+    u0 = np.array([p.to_unit(v) for p, v in zip(params, at)])
+
+    def ov(u):
+        return overrides_for(params, [p.from_unit(x) for p, x in zip(params, u)])
+
+    h = 1e-3
+    pert = [ov(u0 + h * np.eye(2)[k]) for k in range(2)]
+    res, _, J = lc.trace_with_sensitivities(smooth_case, 16.0, (1.0, 60.0), N, ov(u0), pert, [h, h],
+                                            frame.to_dict("records"))
+
+    def full(u):
+        got = lc.trace_for_fit(smooth_case, 16.0, (1.0, 60.0), N, ov(u))
+        rows = compare_points(frame, {16.0: got[0]})
+        return rows["residual"].to_numpy(float), rows["branch_nearest"].to_numpy(int)
+
+    r0, b0 = full(u0)
+    assert np.all(np.isfinite(J))
+    for k in range(2):
+        e = 2e-3 * np.eye(2)[k]
+        (rp, bp), (rm, bm) = full(u0 + e), full(u0 - e)
+        assert np.all(bp == b0) and np.all(bm == b0)  # no switch of the nearest branch: differences are valid
+        Jc = (rp - rm) / 4e-3
+        rel = np.linalg.norm(J[:, k] - Jc) / np.linalg.norm(Jc)
+        print(f"column {params[k].name}: |J_branch - J_central| / |J_central| = {rel:.3g}")
+        assert rel < 0.05
+
+
+def test_a_second_run_in_the_first_runs_basin_stops_there():
+    """One quadratic basin, two starts from distinct design points: the second run stops when it comes
+    within JOIN of the first's end (no lower χ²), and the answer is the exact least-squares one."""
+    from chutecli.analysis.fit import JOIN
+
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    est = _Analytic(fn, params, len(x)).run(grid=0, starts=2, design=8, max_nfev=30, profile=False)
+    A = np.vstack([np.ones_like(x), x]).T / 0.02
+    coef, *_ = np.linalg.lstsq(A, y / 0.02, rcond=None)
+    assert [p["best"] for p in est.parameters] == pytest.approx(coef, abs=1e-4)
+    first, second = est.starts[:2]
+    assert second["status"] == -10 and "joined" in second["message"]
+    u1, u2 = (np.array([p.to_unit(v) for p, v in zip(params, r["end"])]) for r in (first, second))
+    assert np.max(np.abs(u1 - u2)) <= JOIN and second["chi2"] >= first["chi2"]
+
+
+def test_profiles_find_their_first_points_prefetched():
+    """The profiles' first points (and their first Gauss-Newton steps) are evaluated in one batch
+    beforehand, so that the workers trace them together; the profiles then find them cached."""
+    params = parse_vary("specularity,e_w")
+    fn, x, y = _linear_model((0.4, 0.3), 0.02)
+    f = _Analytic(fn, params, len(x))
+    calls = []
+    orig = f.evaluate
+
+    def spy(value_sets, full=False):
+        calls.append([f._key(v) for v in value_sets])
+        return orig(value_sets, full)
+
+    f.evaluate = spy
+    est = f.run(grid=2, starts=1, design=4, max_nfev=30)
+    # the first point of both profiles (on a quadratic misfit the linear prediction itself: no
+    # Gauss-Newton step promises anything) were evaluated in one call, before the profiles ran
+    firsts = {tuple(float(v) for v in prof["points"][0]["values"]) for prof in est.profiles}
+    assert len(firsts) == 2 and any(firsts <= set(c) for c in calls)

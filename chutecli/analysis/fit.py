@@ -33,19 +33,32 @@ cell centres per parameter, in the unit box of the bounds) and at ``design``
 points of a scrambled Sobol sequence (space-filling).  Stage 2 runs
 :func:`scipy.optimize.least_squares` (trust-region reflective, bounded) from
 the ``starts`` best points in *distinct basins* (a point within ``BASIN`` of
-a better chosen one is skipped).  Then, up to ``extra_starts`` times: a run
+a better chosen one is skipped); a run that comes within ``JOIN`` of an
+earlier run's end with no lower χ² is stopped there (it can only reach the
+same minimum).  Then, up to ``extra_starts`` times: a run
 whose end fails the gradient test (a Gauss–Newton step would still lower χ²
 by more than ``MIN_GAIN``) is continued from its end, and a design point with
 a lower χ² than the best run is a new start.  Work runs in ``jobs``
 processes: all full traces of stage 1 at once, and in stage 2 the
 inclinations and the perturbed parameter sets of each Jacobian together.
 
-*Derivatives.*  J = ∂r/∂u by one-sided differences (step ``diff_step`` = 1e-3
-of the box), per point on a side where the point's nearest stable branch is
-the same as at u (its identity: reference, θ, branch): a difference across
-a switch of the nearest branch measures a kink or a jump, not a slope (the
-old cause of standard errors 3–8× too small).  At the answer both sides are
-computed; columns that differ by more than ``JACOBIAN_MISMATCH`` are flagged.
+*Derivatives.*  In the local runs and the profiles (``derivatives="branch"``,
+the default) J = ∂r/∂u is the derivative of each point's distance along its
+nearest stable branch, computed in the worker with every full trace
+(:func:`local_curves.branch_sensitivities`: the envelope theorem, the two
+traced nodes either side of the nearest point corrected at u + h e_k): it
+cannot straddle a switch of the nearest branch, and it costs no parameter
+set (finite differences cost p more per Jacobian, most of a fit's sets).  A
+point whose nearest point is a fold end of its branch (the end moves along
+the curve too) is differenced.  ``derivatives="differences"``: one-sided
+differences (step ``diff_step`` = 1e-3 of the box), per point on a side
+where the point's nearest stable branch is the same as at u (its identity:
+reference, θ, branch): a difference across a switch of the nearest branch
+measures a kink or a jump, not a slope (the old cause of standard errors
+3–8× too small).  At the answer J is the central difference either way (both
+sides computed; columns that differ by more than ``JACOBIAN_MISMATCH`` are
+flagged), and the branch derivative is compared with it
+(``jacobian_branch_vs_differences``).
 
 The local runs stop when a step is below ``xtol`` = 1e-3 of the unit box
 (relative) or χ² changes by less than ``ftol`` = 1e-6 relative: finer than
@@ -77,7 +90,9 @@ parameters has risen by 3.84 × max(1, χ²_red) (Δχ² of a 95 % interval for
 one parameter, 5.99 would be the joint region of two, not reported): it
 follows the misfit itself, and it is found by the secant method on
 √Δχ² (linear in the parameter for a quadratic misfit) from the Jacobian's
-guess, clipped to the bounds.
+guess, clipped to the bounds; each profile point is re-minimised over the
+other parameters by Gauss–Newton steps from the Jacobian's linear prediction
+until a step promises less than ``PROFILE_GAIN`` (often none is needed).
 Identifiability: the correlation matrix, and the condition number of J
 with unit-norm columns, a scale-free measure of how collinear the
 parameters' effects on the residuals are (for two parameters
@@ -111,15 +126,24 @@ MIN_GAIN = 0.5
 JACOBIAN_MISMATCH = 0.5
 #: Two design points closer than this (max norm in the unit box) are one basin for the starts.
 BASIN = 0.15
+#: A local run that comes this close (max norm, unit box) to an earlier run's end, with no lower χ²,
+#: is stopped: it is in that run's basin (~1 standard error of φ′ on the bundled data).
+JOIN = 0.01
 PROFILE_ITERATIONS = 4
 PROFILE_FTOL = 0.05
-#: Misfit evaluations of each re-minimisation along a profile (it starts from the linear prediction).
+#: Gauss–Newton steps of each re-minimisation along a profile (it starts from the linear prediction) ...
 PROFILE_NFEV = 6
+#: ... which stops when a step promises less than this decrease of χ² (a tenth of the profile's
+#: tolerance on √Δχ² ≈ 2: Δχ² to 0.05 × 2 √3.84 ≈ 0.2 is what PROFILE_FTOL asks for).
+PROFILE_GAIN = 0.02
 #: A profile point this much below the answer's χ² (more than the interpolation noise of local
 #: evaluations, ~1e-3) means the answer is not the minimum.
 PROFILE_BETTER = 0.01
 #: Fit residuals: name → column of :func:`chutecli.analysis.compare.compare_points`.
 RESIDUALS = {"distance": "residual", "mdot": "residual_mdot"}
+#: How the local runs get ∂r/∂u: along each point's nearest branch, computed with every full trace
+#: (:func:`local_curves.branch_sensitivities`, no extra parameter sets), or by finite differences.
+DERIVATIVES = ("branch", "differences")
 
 
 @dataclass(frozen=True)
@@ -216,6 +240,13 @@ def _trace_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths
     return lc.trace_for_fit(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
 
 
+def _sens_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options, perturbed, steps,
+               points, delta, keep_branches):
+    """A full trace and the residuals' derivatives along the nearest branches (lite result, branches, J)."""
+    return lc.trace_with_sensitivities(case, theta, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                                       seed_depths, trace_options, delta, keep_branches)
+
+
 def _local_task(case, frame, ref, overrides, grid_points):
     """Residuals near a reference, or None where the local evaluation cannot vouch for them."""
     try:
@@ -251,6 +282,8 @@ class FitEstimate:
     straddled_points: list = field(default_factory=list)  # rows whose derivative avoided a branch switch
     profiles: list = field(default_factory=list)  # per parameter: the profile points computed
     evaluation_counts: dict = field(default_factory=dict)  # full traces, local evaluations, local failures
+    #: per parameter ‖J_branch − J_central‖/‖J_central‖ at the answer (the two derivatives agree: ~1e-2)
+    jacobian_branch_vs_differences: dict = field(default_factory=dict)
 
 
 class Fitter:
@@ -261,10 +294,14 @@ class Fitter:
 
     def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=False):
+                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch"):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"derivatives must be one of {', '.join(DERIVATIVES)}; got {derivatives!r}")
+        # the derivative along the branch is that of the distance residual; 'mdot' is differenced
+        self.derivatives = derivatives if residual == "distance" else "differences"
         self.case, self.frame, self.params = case, frame.reset_index(drop=True), list(params)
         self.H_over_d_range, self.n = tuple(H_over_d_range), int(grid_points)
         self.thetas = sorted(set(float(t) for t in self.frame["theta_deg"]))
@@ -281,7 +318,8 @@ class Fitter:
         self.warm = bool(warm) and residual == "distance"
         self.refs: list = []  # local_curves.Reference, index = its id
         self.rcache: dict = {}  # key -> (residuals, nearest-branch identities, how: "full" | "local")
-        self.counts = {"full": 0, "local": 0, "local_failed": 0}
+        self.counts = {"full": 0, "local": 0, "local_failed": 0, "jacobian_branch": 0, "jacobian_differences": 0}
+        self.sens: dict = {}  # key -> ∂r/∂u along the nearest branches (NaN rows: differenced)
 
     # --- process pool --------------------------------------------------------
     def __enter__(self):
@@ -367,7 +405,20 @@ class Fitter:
             pairs = [(k, th) for k in full for th in self.thetas]
             args = [(self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
                      self.trace_options) for k, th in pairs]
-            got = dict(zip(pairs, self._map(_trace_task, args)))
+            if self.derivatives == "branch":
+                args = [a + self._perturbations(k) + (self._points[th], self.delta, self.warm)
+                        for a, (k, th) in zip(args, pairs)]
+                got3 = dict(zip(pairs, self._map(_sens_task, args)))
+                got = {kt: v[:2] for kt, v in got3.items()}
+                for k in full:
+                    J = np.full((len(self.frame), len(self.params)), np.nan)
+                    for th in self.thetas:
+                        Jt = got3[(k, th)][2]
+                        if Jt is not None:
+                            J[self._rows[th]] = Jt
+                    self.sens[k] = J
+            else:
+                got = dict(zip(pairs, self._map(_trace_task, args)))
             for k in full:
                 self.counts["full"] += 1
                 by_theta = {th: got[(k, th)] for th in self.thetas}
@@ -382,6 +433,29 @@ class Fitter:
                 self.rcache[k] = (rows[self.column].to_numpy(float), ids, "full")
                 self._note(f"{self.evaluations} parameter sets traced in full, {self.counts['local']} near them")
         return [self.rcache[k][:2] for k in keys]
+
+    @property
+    def _points(self):
+        """θ → the data rows at θ (dicts), what a worker needs to differentiate their residuals."""
+        if not hasattr(self, "_points_cache"):
+            self._points_cache = {th: self.frame.iloc[self._rows[th]].to_dict("records") for th in self.thetas}
+        return self._points_cache
+
+    @property
+    def _rows(self):
+        return {th: np.flatnonzero(self.frame["theta_deg"].to_numpy(float) == th) for th in self.thetas}
+
+    def _perturbations(self, key):
+        """(overrides at u + h e_k for each k, the steps h): one-sided, inside the bounds."""
+        u = self.unit_of(key)
+        perturbed, steps = [], []
+        for k in range(len(u)):
+            h = self.diff_step if u[k] + self.diff_step <= 1.0 else -self.diff_step
+            v = u.copy()
+            v[k] += h
+            perturbed.append(overrides_for(self.params, self.values_of(v)))
+            steps.append(h)
+        return perturbed, steps
 
     def _map(self, fn, args):
         """fn(*a) for each a, in order, in the pool when there is one and more than one task."""
@@ -416,7 +490,12 @@ class Fitter:
         return self.residuals(self.values_of(u))
 
     def jacobian(self, u, central=False, info=None, cols=None):
-        """∂r/∂u by finite differences (step ``diff_step`` in the unit box), evaluated together.
+        """∂r/∂u: along the nearest branches (``derivatives="branch"``, not ``central``), else differenced.
+
+        The branch derivative comes with the full trace at u (no more parameter sets); rows it does
+        not cover (a nearest point at a fold end of its branch) and ``central=True`` are differenced
+        (:meth:`differenced_jacobian`): finite differences (step ``diff_step`` in the unit box),
+        evaluated together.
 
         A difference must not straddle a switch of a point's nearest stable branch (the residual
         has a kink or a jump there): per point, a side on which the nearest branch is the one at u
@@ -425,6 +504,29 @@ class Fitter:
         whose derivative had to avoid a switch) and ``J_forward``/``J_backward``.  ``cols``: only
         these columns are computed (the others are zero).
         """
+        u = np.asarray(u, float)
+        cols = list(range(len(u))) if cols is None else list(cols)
+        if self.derivatives == "branch" and not central:
+            key = self._key(self.values_of(u))
+            self.evaluate([list(key)])
+            Jb = self.sens.get(key)
+            if Jb is not None and self.rcache[key][2] == "full":
+                J = np.zeros_like(Jb)
+                J[:, cols] = Jb[:, cols]
+                bad = ~np.all(np.isfinite(J), axis=1)
+                if not bad.any():
+                    self.counts["jacobian_branch"] += 1
+                    return J
+                # a point whose nearest point is a fold end of its branch: differenced (its rows only)
+                Jd = self.differenced_jacobian(u, central, info, cols)
+                J[bad] = Jd[bad]
+                self.counts["jacobian_differences"] += 1
+                return J
+        self.counts["jacobian_differences"] += 1
+        return self.differenced_jacobian(u, central, info, cols)
+
+    def differenced_jacobian(self, u, central=False, info=None, cols=None):
+        """∂r/∂u by branch-aware finite differences (see :meth:`jacobian`)."""
         u = np.asarray(u, float)
         h = self.diff_step
         sets, steps = [], []
@@ -495,13 +597,19 @@ class Fitter:
         return [{"values": [float(v) for v in s], "chi2": c, "is_start": i == 0, "kind": kind}
                 for i, (s, c, kind) in enumerate(zip(sets, chi, kinds))]
 
-    def local(self, values0, max_nfev=30, fixed=None):
-        """Bounded least squares from ``values0``; ``fixed`` = {index: unit value} holds parameters."""
+    def local(self, values0, max_nfev=30, fixed=None, watch=None):
+        """Bounded least squares from ``values0``; ``fixed`` = {index: unit value} holds parameters;
+        ``watch(u, r)`` is called after each misfit evaluation (it may raise to stop the run)."""
         from scipy.optimize import least_squares
 
         u0 = np.clip(self.unit_of(values0), 1e-9, 1 - 1e-9)
         if not fixed:
-            return least_squares(self._r_unit, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
+            def fun(u):
+                r = self._r_unit(u)
+                if watch is not None:
+                    watch(u, r)
+                return r
+            return least_squares(fun, u0, jac=lambda u: self.jacobian(u), bounds=(0.0, 1.0), method="trf",
                                  x_scale=1.0, max_nfev=max_nfev, ftol=self.ftol, xtol=self.xtol, gtol=1e-10)
         free = [k for k in range(len(u0)) if k not in fixed]
 
@@ -518,9 +626,26 @@ class Fitter:
         sol.x = full(sol.x)
         return sol
 
-    def _run_from(self, v0, max_nfev, why):
+    def _run_from(self, v0, max_nfev, why, others=()):
+        """A local run from v0; it stops early where it comes within JOIN of the end of one of the
+        ``others`` (earlier runs) with no lower χ²: from there it can only reach the same minimum."""
         self._note(f"least squares from {', '.join(f'{p.name}={v:.4g}' for p, v in zip(self.params, v0))} ({why})")
-        sol = self.local(v0, max_nfev)
+        ends = [(np.asarray(o["u"], float), o["chi2"], i) for i, o in enumerate(others)]
+        seen = {"n": 0}
+
+        def watch(u, r):
+            seen["n"] += 1
+            c = float(r @ r)
+            for uo, co, i in ends:
+                if np.max(np.abs(np.asarray(u) - uo)) <= JOIN and c >= co - 1e-9:
+                    raise _Joined(np.array(u, float), c, i)
+
+        try:
+            sol = self.local(v0, max_nfev, watch=watch if ends else None)
+        except _Joined as j:
+            return {"start": list(v0), "end": self.values_of(j.u), "chi2": j.chi2, "nfev": seen["n"], "njev": 0,
+                    "status": -10, "message": f"joined the basin of local run {j.run + 1} (within {JOIN:g} of its "
+                                              f"end, no lower chi2): stopped", "why": why, "u": j.u}
         return {"start": list(v0), "end": self.values_of(sol.x), "chi2": float(2 * sol.cost), "nfev": int(sol.nfev),
                 "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message), "why": why,
                 "u": sol.x}
@@ -547,12 +672,14 @@ class Fitter:
                 chosen.append(row["values"])
             if len(chosen) >= max(1, starts):
                 break
-        runs = [self._run_from(v0, max_nfev, "design") for v0 in chosen]
+        runs = []
+        for v0 in chosen:
+            runs.append(self._run_from(v0, max_nfev, "design", others=runs))
         # a run that stopped before a minimum (the gradient test fails) is continued from where it stopped
         warnings = []
         for _ in range(extra_starts):
             best = min(runs, key=lambda r: r["chi2"])
-            J = self.jacobian(best["u"], central=True)
+            J = self.jacobian(best["u"], central=self.derivatives != "branch")
             gain = self.minimum_test(best["u"], J, self.residuals(best["end"]))
             best["gn_gain"] = gain
             if gain > MIN_GAIN:
@@ -579,6 +706,13 @@ class Fitter:
         chi2 = float(r @ r)
         info: dict = {}
         J = self.jacobian(u, central=True, info=info)
+        # the derivative along the branches against the central differences at the answer
+        branch_check = {}
+        if self.sens.get(self._key(values)) is not None:
+            Jbr = self.jacobian(u)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                branch_check = {pp.name: float(np.linalg.norm(Jbr[:, k] - J[:, k]) / np.linalg.norm(J[:, k]))
+                                for k, pp in enumerate(self.params)}
         n, p = J.shape
         dof = max(n - p, 1)
         red = chi2 / dof
@@ -618,6 +752,7 @@ class Fitter:
         profiles = []
         if profile:
             thr = CHI2_95_1 * scale
+            self._prefetch_profiles(u, cov_u, math.sqrt(scale))
             for k, pp in enumerate(self.params):
                 su = math.sqrt(cov_u[k, k]) if np.isfinite(cov_u[k, k]) and cov_u[k, k] > 0 else 0.05
                 lo, hi, pts, better = self.profile(k, u, chi2, thr, su * math.sqrt(scale), cov_u, max_nfev)
@@ -643,8 +778,76 @@ class Fitter:
                        f"{CHI2_95_1:g} x {scale:.4g}; ci95 is the profile interval",
             metrics_start=m_start, metrics_best=m_best, p_value=p_value, warnings=warnings, gauss_newton_gain=gain,
             straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
-            evaluation_counts=dict(self.counts))
+            evaluation_counts=dict(self.counts), jacobian_branch_vs_differences=branch_check)
         return est
+
+    def _profile_guess(self, k, u_best, t, cov_u):
+        """The Jacobian's linear prediction of the profile of parameter k at u_k = t."""
+        guess = np.asarray(u_best, float).copy()
+        if np.isfinite(cov_u).all() and cov_u[k, k] > 0:
+            guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
+        guess[k] = t
+        return np.clip(guess, 0, 1)
+
+    def _prefetch_profiles(self, u_best, cov_u, sqrt_scale):
+        """The first point of every profile side and its first Gauss–Newton step, evaluated together
+        (the profiles then find them cached): 2p parameter sets per batch instead of one at a time,
+        so the workers are busy (the two inclinations' traces differ in cost ~2×)."""
+        p = len(u_best)
+        if p < 2:
+            return
+        guesses = []
+        for k in range(p):
+            su = math.sqrt(cov_u[k, k]) if np.isfinite(cov_u[k, k]) and cov_u[k, k] > 0 else 0.05
+            for sgn in (-1, +1):
+                su_s = su * sqrt_scale  # as the profile computes it: the same floats hit the cache
+                t = float(np.clip(u_best[k] + sgn * Z95 * su_s, 0.0, 1.0))
+                if t != u_best[k]:
+                    guesses.append((k, self._profile_guess(k, u_best, t, cov_u)))
+        self.evaluate([self.values_of(g) for _, g in guesses])
+        steps = []
+        for k, g in guesses:
+            free = [j for j in range(p) if j != k]
+            r = self.residuals(self.values_of(g))
+            Jf = self.jacobian(g, cols=free)[:, free]
+            step, *_ = np.linalg.lstsq(Jf, -r, rcond=None)
+            new = g.copy()
+            new[free] = np.clip(g[free] + step, 0.0, 1.0)
+            if float(r @ r) - float(np.sum((r + Jf @ (new[free] - g[free])) ** 2)) >= PROFILE_GAIN:
+                steps.append(new)
+        if steps:
+            self.evaluate([self.values_of(g) for g in steps])
+
+    def _minimise_free(self, u, free):
+        """χ² minimised over the ``free`` unit coordinates from u by Gauss–Newton (bounded by clipping).
+
+        Each step costs one parameter set (the branch derivative comes with it; see :meth:`jacobian`);
+        it stops when a step promises less than PROFILE_GAIN or does not lower χ².  From the Jacobian's
+        linear prediction of the profile that is usually the first step: a quadratic misfit needs none.
+        """
+        u = np.asarray(u, float).copy()
+        r = self.residuals(self.values_of(u))
+        c = float(r @ r)
+        for _ in range(PROFILE_NFEV):
+            Jf = self.jacobian(u, cols=free)[:, free]
+            step, *_ = np.linalg.lstsq(Jf, -r, rcond=None)
+            new = u.copy()
+            new[free] = np.clip(u[free] + step, 0.0, 1.0)
+            gain = c - float(np.sum((r + Jf @ (new[free] - u[free])) ** 2))
+            if gain < PROFILE_GAIN:
+                break
+            r2 = self.residuals(self.values_of(new))
+            c2 = float(r2 @ r2)
+            if c2 >= c:
+                half = u.copy()
+                half[free] = 0.5 * (u[free] + new[free])
+                r2 = self.residuals(self.values_of(half))
+                c2 = float(r2 @ r2)
+                if c2 >= c:
+                    break
+                new = half
+            u, r, c = new, r2, c2
+        return u
 
     def profile(self, k, u_best, chi2_best, thr, su, cov_u, max_nfev):
         """Profile-likelihood interval of parameter k: where min over the others of χ² = χ²_best + thr.
@@ -661,13 +864,7 @@ class Fitter:
             if p == 1:
                 uu = np.array([t])
             else:
-                guess = u_best.copy()
-                if np.isfinite(cov_u).all() and cov_u[k, k] > 0:
-                    guess = guess + cov_u[:, k] / cov_u[k, k] * (t - u_best[k])
-                guess[k] = t
-                guess = np.clip(guess, 0, 1)
-                sol = self.local(self.values_of(guess), PROFILE_NFEV, fixed={k: t})
-                uu = sol.x
+                uu = self._minimise_free(self._profile_guess(k, u_best, t, cov_u), [j for j in range(p) if j != k])
             c = self.chi2(self.values_of(uu))
             pts.append({"u": [float(x) for x in uu], "values": self.values_of(uu), "chi2": c})
             if better is None or c < better[0]:
@@ -705,6 +902,14 @@ class Fitter:
         pp = self.params[k]
         lo, hi = pp.from_unit(min(ends)), pp.from_unit(max(ends))
         return lo, hi, {"name": pp.name, "points": pts}, (better if better is not None else None)
+
+
+class _Joined(Exception):
+    """A local run reached the basin of an earlier one (see :meth:`Fitter._run_from`)."""
+
+    def __init__(self, u, chi2, run):
+        super().__init__(run)
+        self.u, self.chi2, self.run = u, chi2, run
 
 
 def _chi2_sf(x, dof):

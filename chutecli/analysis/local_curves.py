@@ -41,6 +41,15 @@ appears within that distance.
 The residuals agree with those of a full trace at v to the accuracy of the
 interpolant of the traced curve (different nodes): ~1e-4 in units of the
 error bars on the bundled data (tests/test_fit.py).
+
+*Derivatives along the branch* (:func:`branch_sensitivities`, what the fit's
+local runs use by default): with a full trace, the derivative of each
+point's distance residual with respect to the fitted parameters, from the
+envelope theorem on its nearest stable branch and the traced nodes either
+side of the nearest point corrected at u + h e_k (the same plane corrector);
+a nearest point at a fold end follows the fold, located again.  No parameter
+set beyond the traced one is needed, and the derivative is that of one
+branch, never a difference across a switch of branch.
 """
 
 from __future__ import annotations
@@ -259,6 +268,44 @@ def _continuation(case, theta_deg, grid_points, overrides):
     return Continuation(family, **{**TRACE_DEFAULTS, "tol": c.numerics.tolerance})
 
 
+def _corrected_point(cont, pt):
+    """One traced node corrected at ``cont``'s parameters (on its tangent hyperplane), with its new
+    tangent and slopes, or None."""
+    boundary = pt.kind == "boundary"
+    tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
+    w = cont._w(pt.x, pt.p)
+    res = _correct_on_plane(cont, pt, pt.x, tx, tp, w)
+    if res is None:
+        return None
+    x, p, lin = res
+    if boundary:
+        ntx, ntp = cont.tangent(x, p, ref=(pt.tangent_x, pt.tangent_p))
+    else:
+        rhs = np.zeros(x.size + 1)
+        rhs[-1] = 1.0
+        ntx, ntp = cont._normalise(*lin.solve(rhs), w, (pt.tangent_x, pt.tangent_p))
+    return cont.point(x, p, ntx, ntp, pt.s, 0, pt.kind)
+
+
+def _moved_fold(cont, lefts, fold, rights):
+    """The fold ``fold`` (an event node; ``lefts``/``rights`` the traced nodes before/after it, nearest
+    first) located again at ``cont``'s parameters: the neighbours corrected there, the one sign change
+    of the slope among them located by the tracer's event locator.  The tracer puts a node close to a
+    fold, so the fold can move past it: a second node each side is tried.  None if no single change."""
+    name = fold.kind.split(":", 1)[1]
+    for width in (1, 2):
+        row = [*reversed(lefts[:width]), *rights[:width]]
+        got = [_corrected_point(cont, pt) for pt in row]
+        if any(g is None for g in got):
+            return None
+        sg = [np.sign(g.slopes[name]) for g in got]
+        change = [j for j in range(len(sg) - 1) if sg[j] * sg[j + 1] < 0]
+        if len(change) == 1 and 0 not in sg:
+            j = change[0]
+            return cont._locate(got[j], got[j + 1], name)
+    return None
+
+
 def _correct_piece(cont, piece: Piece):
     """The piece's nodes corrected at the new parameters (continuation Points with new tangents)."""
     out = []
@@ -404,3 +451,166 @@ def local_residuals(case, frame, ref: Reference, overrides, grid_points):
 def reference_distance(ref: Reference, unit):
     return float(np.max(np.abs(np.asarray(unit, float) - ref.unit)))
 
+
+
+# ---------------------------------------------------------------------------
+# Derivatives of the residuals along the traced branches
+# ---------------------------------------------------------------------------
+
+def _nearest_on_dense(curve: BranchCurve, m0, q0, sm, sq):
+    """(d, P, k, t, segment direction) on the dense polyline of ``curve``: as BranchCurve.nearest, with where."""
+    m, q = curve.dense()
+    X, Y = (m - m0) / sm, (q - q0) / sq
+    ax, ay, bx, by = X[:-1], Y[:-1], X[1:], Y[1:]
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(L2 > 0, -(ax * dx + ay * dy) / L2, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    px, py = ax + t * dx, ay + t * dy
+    d = np.hypot(px, py)
+    k = int(np.argmin(d))
+    return float(d[k]), np.array([px[k], py[k]]), k, float(t[k]), np.array([dx[k], dy[k]]), X.size - 1
+
+
+def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, steps, grid_points, delta=None):
+    """∂r_i/∂u_k of the distance residuals at one inclination, along each point's nearest stable branch.
+
+    r_i = ±d_i, d_i the scaled distance from data point D_i to the nearest point P_i of its nearest
+    stable branch (:func:`chutecli.analysis.compare.compare_points`).  P_i is a minimiser of the
+    distance over the branch, so (envelope theorem) ∂d_i/∂v = n̂_i · ∂P_i/∂v with n̂_i = (P_i − D_i)/d_i
+    in the scaled plane (m_T*/σ_m, ṁ*/σ_q): only the branch's motion normal to itself counts, and it
+    is the motion *of that branch* — the derivative never straddles a switch of the nearest branch.
+    ∂P/∂v comes from the two traced nodes either side of P, each corrected by Newton's method at the
+    perturbed parameters on the hyperplane through it normal to its tangent (at fixed H/d for a node
+    at the range boundary): δ ln m_T*, δ ln ṁ* at the nodes, interpolated linearly in the arclength
+    (the interpolant of compare is in ln m_T*, ln ṁ*).
+
+    ``points`` = rows (dicts) of the data at this inclination; ``perturbed[k]`` the overrides at
+    u + steps[k] e_k.  Returns (residuals, nearest branch, J) with J[i, k] = ∂r_i/∂u_k, NaN in a row
+    whose nearest point could not be followed (a correction failed, a fold that left its neighbours).
+    A nearest point at a *fold end* of its branch moves along the curve too: there ∂P/∂v is the
+    motion of the fold itself, located again at the perturbed parameters between its two corrected
+    neighbours (the tracer's event locator); at a range end (fixed H/d) the corrected end node's.
+    """
+    import pandas as pd
+
+    from .compare import branch_curves
+
+    frame = pd.DataFrame(points)
+    rows = compare_points(frame, {float(theta_deg): result}, delta)
+    r = rows["residual"].to_numpy(float)
+    ids = rows["branch_nearest"].to_numpy(int)
+    J = np.zeros((len(points), len(perturbed)))
+    if result is None:
+        return r, ids, J
+    bcs = {c.branch: c for c in branch_curves(result)}
+    by_s = {}
+    by_index = {b.index: b for b in branches}
+    for b in branches:
+        for pt in b.points:
+            by_s[(b.index, round(pt.s, 12))] = pt
+        # the located fold shared with the previous branch of the curve starts this one's interpolant
+        by_s.setdefault((b.index, "first"), b.points[0])
+    conts = [_continuation(case, theta_deg, grid_points, ov) for ov in perturbed]
+    moved: dict = {}
+
+    def node_shift(pt, k):
+        key = (id(pt), k)
+        if key not in moved:
+            cont = conts[k]
+            boundary = pt.kind == "boundary"
+            tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
+            res = _correct_on_plane(cont, pt, pt.x, tx, tp, cont._w(pt.x, pt.p))
+            if res is None:
+                moved[key] = None
+            else:
+                g = cont._values(res[0], res[1])
+                moved[key] = (np.log(g["holdup"] / pt.values["holdup"]), np.log(g["flow_rate"] / pt.values["flow_rate"]))
+        return moved[key]
+
+    for i, rec in enumerate(points):
+        b = int(ids[i])
+        if b < 0 or abs(r[i]) >= RESIDUAL_CAP:
+            continue  # no curve, or a capped residual: flat in the parameters
+        c = bcs[b]
+        m0, q0, sm, sq = (float(rec[k]) for k in ("m_T_star", "mdot_star", "m_T_star_err", "mdot_star_err"))
+        d, P, k, t, seg, last = _nearest_on_dense(c, m0, q0, sm, sq)
+        j = min(k // REFINE, c.s.size - 2)
+        w = min(max((k - j * REFINE + t) / REFINE, 0.0), 1.0)
+        nodes = [by_s.get((b, round(float(c.s[j + e]), 12))) for e in (0, 1)]
+        if nodes[0] is None and j == 0:
+            nodes[0] = by_s[(b, "first")]
+        at_end = (k == 0 and t <= 0.0, k == last - 1 and t >= 1.0)
+        if any(n is None for n in nodes):
+            J[i, :] = np.nan
+            continue
+        fold = None  # (left, fold node, right) when the nearest point is a fold end of the branch
+        for side, node in ((0, nodes[0]), (1, nodes[1])):
+            if at_end[side] and node.kind.startswith("event:"):
+                fold = _fold_neighbours(by_index, by_index[b], node, side)
+                if fold is None:
+                    J[i, :] = np.nan
+        if not np.all(np.isfinite(J[i])):
+            continue
+        if d > 1e-12:
+            normal = P / d
+        else:  # on the curve: the normal of the nearest segment, pointing to larger ṁ*
+            normal = np.array([-seg[1], seg[0]]) / max(np.hypot(*seg), 1e-300)
+            normal = normal if normal[1] > 0 or (normal[1] == 0 and normal[0] < 0) else -normal
+        sign = 1.0 if d <= 1e-12 else (1.0 if (P[1] > 0 or (P[1] == 0 and P[0] < 0)) else -1.0)
+        mP, qP = m0 + P[0] * sm, q0 + P[1] * sq
+        for kk in range(len(perturbed)):
+            if fold is not None:
+                key = ("fold", id(fold[1]), kk)
+                if key not in moved:
+                    ev = _moved_fold(conts[kk], *fold)
+                    moved[key] = None if ev is None else (np.log(ev.values["holdup"] / fold[1].values["holdup"]),
+                                                          np.log(ev.values["flow_rate"] / fold[1].values["flow_rate"]))
+                if moved[key] is None:
+                    J[i, :] = np.nan
+                    break
+                dlm, dlq = moved[key]
+                J[i, kk] = sign * (normal[0] * mP * dlm / sm + normal[1] * qP * dlq / sq) / steps[kk]
+                continue
+            a, z = node_shift(nodes[0], kk), node_shift(nodes[1], kk)
+            if a is None or z is None:
+                J[i, :] = np.nan
+                break
+            dlm, dlq = (1 - w) * a[0] + w * z[0], (1 - w) * a[1] + w * z[1]
+            J[i, kk] = sign * (normal[0] * mP * dlm / sm + normal[1] * qP * dlq / sq) / steps[kk]
+    return r, ids, J
+
+
+def _fold_neighbours(by_index, b, node, side):
+    """(left, fold, right): the traced nodes either side of the fold ``node`` that ends branch ``b``
+    at its start (side 0) or its end (side 1); the other side is the neighbouring branch of the curve."""
+    other = by_index.get(b.index - 1 if side == 0 else b.index + 1)
+    if other is None or other.curve != b.curve or len(other.points) < 2 or len(b.points) < 2:
+        return None
+    if side == 0:
+        if other.points[-1] is not node:
+            return None
+        return other.points[-2::-1][:2], node, b.points[1:3]
+    if other.points[0] is not node:
+        return None
+    return b.points[-2::-1][:2], node, other.points[1:3]
+
+
+def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                             seed_depths=None, trace_options=None, delta=None, keep_branches=False):
+    """A full trace for the misfit and the residuals' derivatives there (:func:`branch_sensitivities`).
+
+    Returns (lite result or None, branches or None (unless ``keep_branches``), J at this inclination).
+    """
+    from ..case import apply_overrides
+
+    res, branches = trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
+    J = None
+    if res is not None and perturbed:
+        try:
+            J = branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
+                                     branches, points, perturbed, steps, grid_points, delta)[2]
+        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
+            J = None
+    return res, (branches if keep_branches else None), J
