@@ -1218,6 +1218,9 @@ class MapResult(_FormerNames):
         return map_figure(self)
 
 
+#: Values of the map's range at which regions.csv counts stable states (by a sweep each; see map).
+MAP_REGIONS = 9
+
 #: Second parameters of `chute map --vary` (θ is the default).
 MAP_PARAMETERS = ("theta", "specularity", "e_w", "Fr", "alpha")
 
@@ -1233,7 +1236,8 @@ def _map_range(function, name, value, lo_limit, hi_limit):
 
 
 def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None, vary_range=None, starts: int = 3,
-        check: int = 0, grid_points=None, jobs: int = 1, progress=False, scheduler=None, *, hd_range=None) -> MapResult:
+        check: int = 0, grid_points=None, jobs: int = 1, progress=False, scheduler=None, *, hd_range=None,
+        regions: int = MAP_REGIONS) -> MapResult:
     """Continue the folds of the ṁ*–m_T* curves in θ (or in a base/material parameter) (``chute map``).
 
     Parameters
@@ -1253,6 +1257,11 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         they locate are continued; a fold already on a traced locus is not traced again.
     check : int
         Number of ordinary sweeps across the range whose folds are compared with the map's (check.csv).
+    regions : int
+        Number of values spread evenly over the range (both ends included when ≥ 2) at which regions.csv
+        counts the stable states of each feed interval, by an ordinary sweep there on the same executor (the
+        starting and check sweeps count too: a value already swept is not swept again).  At each of them
+        every locus's crossing is added to map.csv (point = sweep) with its stable_states.
     grid_points, jobs, progress, scheduler
         As for :func:`sweep`.
     """
@@ -1269,6 +1278,7 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
     jobs = _positive_int("map", "jobs", jobs)
     starts = _positive_int("map", "starts", starts, 1, 50)
     check = _positive_int("map", "check", check, 0, 200)
+    regions = _positive_int("map", "regions", regions, 0, 400)
     note = _reporter(progress)
     if vary is None or vary == "theta":
         parameter, fixed = "theta", None
@@ -1295,13 +1305,19 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
     setup = rm.MapSetup(case, parameter, q_range, hd, n, fixed)
     qs = [float(v) for v in np.linspace(q_range[0], q_range[1], starts)] if starts > 1 else [0.5 * sum(q_range)]
     checks = [float(v) for v in np.linspace(q_range[0], q_range[1], check + 2)[1:-1]] if check else []
+    region_qs = [float(v) for v in np.linspace(q_range[0], q_range[1], regions)] if regions > 1 else \
+        [0.5 * sum(q_range)] * regions
+    below = []  # region values at θ ≤ δ: no steady flow, nothing to sweep
     if delta is not None:  # at θ ≤ δ there is no steady flow: nothing to trace
         qs = [q for q in qs if q > delta] or [max(q_range[1], delta + 1e-3)]
+        below = [q for q in region_qs if q <= delta]
+        region_qs = [q for q in region_qs if q > delta]
     label = (lambda q: f"θ = {q:g}°") if parameter == "theta" else (lambda q: f"{parameter} = {q:g}")
 
     with executor(jobs, _scheduler("map", scheduler, case)) as ex:
         sweeps = {}
         todo = qs + [q for q in checks if q not in qs]
+        todo += [q for q in region_qs if q not in todo]
         note(Step(f"map {case.name}: sweeping {len(todo)} values ({', '.join(label(q) for q in todo)})", 0,
                   len(todo)))
         # The sweeps are all submitted at once; the loci of the first start are submitted as soon as its sweep
@@ -1348,15 +1364,19 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
             sweep_at(q)
 
     start_results = {q: sweeps[q][0] for q in sweeps}
-    regions = []
+    region_list = []
+    pname = "" if parameter == "theta" else parameter
+    for q in sorted(below):
+        region_list += rm.region_rows(None, q, pname, np.nan, delta)
     for q in sorted(start_results):
         th = q if parameter == "theta" else fixed
-        regions += rm.region_rows(start_results[q], th, "" if parameter == "theta" else parameter,
-                                  np.nan if parameter == "theta" else q, delta)
+        region_list += rm.region_rows(start_results[q], th, pname, np.nan if parameter == "theta" else q, delta)
     from .output import map_files as mf
 
-    regions_frame = _frame(regions, mf.REGION_COLUMNS)
-    rows = [r for L in loci for r in rm.locus_rows(setup, L)]
+    regions_frame = _frame(region_list, mf.REGION_COLUMNS)
+    # every locus's crossing of every swept value is a map point whose stable states the sweep there counts
+    swept = sorted(set(start_results) - set(qs))
+    rows = [r for L in loci for r in rm.locus_rows(setup, L, rm.crossings(setup, L, swept, conts[L.start.name]))]
     _count_stable_states(rows, regions_frame, parameter)
     cusp_rows = rm.classify_cusps([r for L in loci for r in rm.cusp_rows(setup, L)])
     check_rows = []
@@ -1375,14 +1395,28 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                      seconds=time.perf_counter() - t0)
 
 
+#: A fold's ṁ* and an end of the sweep's feed intervals within this relative distance are the same point: the
+#: sweep locates an m_T* extremum to 1e-9 in arclength, which puts its ṁ* (linear in arclength there) ~1e-6 off.
+SAME_EDGE = 1e-5
+
+
 def _count_stable_states(rows, regions, parameter):
-    """stable_states of the map rows at a swept value: the count next to the fold on its multi-valued side."""
+    """stable_states of the map rows at a swept value (a start, a locus's crossing of a sweep, a range end):
+    the number of stable states the sweep there finds carrying the fold's ṁ*, the fold state included when it
+    ends a stable branch — at an ṁ* or m_T* fold (an end of the sweep's feed intervals, within
+    :data:`SAME_EDGE`) the larger of the counts of the two intervals it separates.  Elsewhere it stays
+    empty."""
     xname = "theta_deg" if parameter == "theta" else "parameter_value"
     for r in rows:
-        if r["point"] != "start":
-            continue
         here = regions[np.isclose(regions[xname], r[xname], rtol=0, atol=1e-12)]
-        f = r["mdot_star"] * {"mdot_max": 1 - 1e-9, "mdot_min": 1 + 1e-9}.get(r["kind"], 1.0)
-        hit = here[(here["mdot_star_min"] <= f) & (f < here["mdot_star_max"])]
-        if len(hit):
-            r["stable_states"] = int(hit["stable_states"].iloc[0])
+        if not len(here):
+            continue
+        f = r["mdot_star"]
+        edges = here["mdot_star_min"].to_numpy()
+        j = int(np.argmin(np.abs(edges - f)))
+        if abs(edges[j] - f) <= SAME_EDGE * abs(f):
+            counts = here["stable_states"].iloc[max(j - 1, 0):j + 1]
+        else:
+            counts = here[(here["mdot_star_min"] <= f) & (f < here["mdot_star_max"])]["stable_states"]
+        if len(counts):
+            r["stable_states"] = int(counts.max())

@@ -20,9 +20,15 @@ only over part of the range (at smooth 17°, the dense fast states form
 separate curves with their own fold pairs) is not seen at every θ; a fold of
 a later sweep that lies on a locus already traced is not traced again.
 
-Regions: at each inclination swept, the feed intervals carried by 0, 1, 2, …
-stable states (kinematic-wave stability, :mod:`chutecli.analysis.branches`)
-and the regimes of those states.
+Regions: at each value swept (the starting and check sweeps and a grid of
+``regions`` values across the range, all ordinary sweeps on the same
+executor), the feed intervals carried by 0, 1, 2, … stable states
+(kinematic-wave stability, :mod:`chutecli.analysis.branches`) and the regimes
+of those states.  The counts between the ṁ* extrema could be carried from a
+sweep to a nearby value along the ṁ* and m_T* loci, but the intervals also end
+where a curve leaves the H/d range and the regimes change along a branch at
+points that are no fold, neither of which the loci follow: a sweep is the
+exact answer, and at the map's grid it costs about one locus.
 """
 
 from __future__ import annotations
@@ -313,10 +319,28 @@ def near_singular_point(locus: Locus, why, point, cusp_rows, parameter):
 # Tables
 # ---------------------------------------------------------------------------
 
-def locus_rows(setup: MapSetup, locus: Locus):
-    """map.csv rows of one locus."""
+def crossings(setup: MapSetup, locus: Locus, qs, cont=None):
+    """The locus's points at the parameter values ``qs`` that are not points of it already (each one Newton
+    solve of the fold system at fixed q): [(FoldPoint with kind "sweep", map kind)]."""
+    import dataclasses
+
+    out = []
+    for q in qs:
+        for hit in locus_at(setup, locus, q, cont):
+            if any(hit is pt for pt in locus.points):
+                continue
+            # the map kind of the nearest point that is not itself a cusp (a kind flips only at a cusp)
+            near = sorted(range(len(locus.points)), key=lambda i: abs(locus.points[i].s - hit.s))
+            i = next((i for i in near if locus.points[i].kind != "cusp"), near[0])
+            out.append((dataclasses.replace(hit, kind="sweep"), locus.kinds[i]))
+    return out
+
+
+def locus_rows(setup: MapSetup, locus: Locus, extra=()):
+    """map.csv rows of one locus, in arclength order, with ``extra`` points [(FoldPoint, kind)] among them."""
     rows = []
-    for pt, kind in zip(locus.points, locus.kinds):
+    both = sorted([*zip(locus.points, locus.kinds), *extra], key=lambda t: t[0].s)
+    for pt, kind in both:
         v = pt.values
         rows.append({
             "locus": locus.index, "kind": kind,
@@ -362,7 +386,8 @@ def _is_max(locus: Locus, c: FoldPoint) -> bool:
 
 
 def region_rows(result, theta_deg, parameter="", parameter_value=np.nan, delta_deg=None):
-    """regions.csv rows at one swept value: feed intervals with 0, 1, 2, … stable states and their regimes."""
+    """regions.csv rows at one swept value: feed intervals with 0, 1, 2, … stable states and their regimes
+    (``result`` may be None at θ ≤ δ, where nothing is swept)."""
     base = {"theta_deg": theta_deg, "parameter": parameter, "parameter_value": parameter_value}
     if delta_deg is not None and theta_deg <= delta_deg:
         return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0,

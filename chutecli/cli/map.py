@@ -43,6 +43,9 @@ def map_(
     check: Annotated[int, typer.Option(
         "--check", min=0, max=200, help="Ordinary sweeps across the range whose folds are compared with the "
                                         "map's (check.csv).")] = 0,
+    regions: Annotated[int, typer.Option(
+        "--regions", min=0, max=400, help="Values spread over the range (ends included) at which regions.csv "
+                                          "counts the stable states, by an ordinary sweep each.")] = 9,
     set_: SetOpt = None,
     grid_points: GridPointsOpt = None,
     jobs: jobs_opt("Sweeps and loci computed in parallel processes.") = 1,
@@ -93,7 +96,7 @@ def map_(
                 _stage(str(msg))
             try:
                 result = map_workflow(case, theta_arg, H_over_d_range, vary=vary, vary_range=vary_range, starts=starts,
-                                      check=check, grid_points=n, jobs=jobs, progress=note)
+                                      check=check, regions=regions, grid_points=n, jobs=jobs, progress=note)
             except SolverError as exc:
                 _fail(str(exc), EXIT_NOT_CONVERGED)
             except ChuteError as exc:  # bad arguments (ArgumentError), an unreachable scheduler

@@ -234,25 +234,28 @@ def _runs(frame):
 
 
 def map_figure(result):
-    """(parameter, ṁ*) with the hysteresis regions of the swept values shaded and labelled and the cusps
-    marked, beside (parameter, H/d) with the fold loci."""
+    """(parameter, ṁ*) with the hysteresis regions shaded and labelled and the cusps marked, beside
+    (parameter, H/d) with the fold loci.  The regions are those of regions.csv: each swept value's feed
+    intervals shaded over the span from halfway to the previous swept value to halfway to the next."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
     xname = "theta_deg" if result.parameter == "theta" else "parameter_value"
     xlabel = r"inclination $\theta$ [deg]" if result.parameter == "theta" else result.parameter
     regions = result.regions
     if len(regions):
-        qs = sorted(set(regions[xname]))
-        half = 0.3 * (min(np.diff(qs)) if len(qs) > 1 else 0.2 * (result.q_range[1] - result.q_range[0]))
+        qs = np.array(sorted(set(regions[xname])))
+        mids = 0.5 * (qs[1:] + qs[:-1])
+        lo_edge = np.concatenate([[max(result.q_range[0], qs[0] - (mids[0] - qs[0] if len(mids) else 0.1))], mids])
+        hi_edge = np.concatenate([mids, [min(result.q_range[1], qs[-1] + (qs[-1] - mids[-1] if len(mids) else 0.1))]])
         shades = {2: "0.85", 3: "0.7", 4: "0.55"}
         for _, r in regions.iterrows():
             n = int(r["stable_states"])
             if n < 2 or not np.isfinite(r["mdot_star_max"]):
                 continue
-            q = r[xname]
-            ax1.fill_between([q - half, q + half], r["mdot_star_min"], r["mdot_star_max"],
+            k = int(np.argmin(np.abs(qs - r[xname])))
+            ax1.fill_between([lo_edge[k], hi_edge[k]], r["mdot_star_min"], r["mdot_star_max"],
                              color=shades.get(n, "0.4"), zorder=0, lw=0)
-            ax1.text(q + half, np.sqrt(r["mdot_star_min"] * r["mdot_star_max"]), f"{n}", fontsize=7,
-                     va="center", ha="left", color="0.3")
+            ax1.text(qs[k], np.sqrt(r["mdot_star_min"] * r["mdot_star_max"]), f"{n}", fontsize=6,
+                     va="center", ha="center", color="0.25", zorder=1)
     seen = set()
     for kind, run in _runs(result.map):
         colour, ls, label = MAP_KIND_STYLE[kind]
@@ -273,7 +276,9 @@ def map_figure(result):
         ax.set_xlim(*result.q_range)
         ax.grid(True, alpha=0.3, which="both")
     ax1.legend(fontsize=8, loc="upper left", framealpha=0.9)
-    ax1.set_title("fold loci; shaded: feeds with ≥ 2 stable states (number) at the swept values", fontsize=9)
+    swept = len(set(regions[xname])) if len(regions) else 0
+    ax1.set_title(f"fold loci; shaded: feeds with ≥ 2 stable states (number), by sweeps at {swept} values",
+                  fontsize=9)
     ax2.set_title("fold loci in depth", fontsize=9)
     fixed = "" if result.parameter == "theta" else f" at θ = {result.theta_deg_fixed:g}°"
     fig.suptitle(f"{result.case.name}: regime map{fixed}, N = {result.grid_points}", fontsize=10)
