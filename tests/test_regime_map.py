@@ -100,11 +100,14 @@ def test_map_bad_options_are_one_line_exit_2(args, needle, tmp_path):
 
 @pytest.mark.slow
 def test_map_command_writes_the_map(tmp_path):
-    res = invoke(["map", SMOOTH, "--theta", "15:15.6", "--hd", "2:30", "-n", "41", "--starts", "1",
+    res = invoke(["map", SMOOTH, "--theta", "15:15.6", "--hd", "2:30", "-n", "41", "--starts", "1", "--regions", "3",
                   "--out", tmp_path / "m", "--jobs", "2"])
     assert res.exit_code == 0, res.output
     for name in ("map.csv", "cusps.csv", "regions.csv", "map.json", "map.png"):
         assert (tmp_path / "m" / name).exists()
+    import pandas as pd
+
+    assert sorted(set(pd.read_csv(tmp_path / "m" / "regions.csv")["theta_deg"])) == pytest.approx([15.0, 15.3, 15.6])
 
 
 @pytest.mark.slow
@@ -185,3 +188,58 @@ def test_a_step_collapse_next_to_a_singular_point_of_its_locus_says_so():
     assert near_singular_point(SimpleNamespace(index=3), why, end, rows, "e_w") == why  # another locus's
     far = SimpleNamespace(q=0.90, values={"H_over_d": 26.6952})
     assert near_singular_point(SimpleNamespace(index=2), why, far, rows, "e_w") == why
+
+
+def _stable_count(branches, f, rel=1e-5):
+    """Stable states of an ordinary sweep carrying feed f, a branch's end within ``rel`` of f included (the
+    sweep locates the ṁ* of an m_T* extremum to ~1e-6): straight from its branches, not from regions.csv."""
+    b = branches[branches["stable"] & ~branches["negligible"]]
+    return int(((b["mdot_star_min"] * (1 - rel) <= f) & (f <= b["mdot_star_max"] * (1 + rel))).sum())
+
+
+# 15.275°, 15.6875°, 15.9625° are values of the default region grid (9 over 15–16.1°) that are neither the start
+# (15.55°) nor a check sweep (15.157 … 15.943°): only the regions ask for a sweep there
+@pytest.mark.parametrize("theta", [15.275, 15.6875])
+def test_regions_between_the_starting_sweeps_equal_an_ordinary_sweep_there(smooth_map, theta):
+    from chutecli.analysis.regime_map import region_rows
+    from chutecli.workflows import sweep
+
+    case = load_case(SMOOTH)
+    sw = sweep(case, theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41)
+    mine = smooth_map.regions[np.isclose(smooth_map.regions["theta_deg"], theta, rtol=0, atol=1e-12)]
+    theirs = region_rows(sw.inclinations[0], theta, delta_deg=case.base.wall_friction_angle_deg)
+    assert len(mine) == len(theirs) >= 5
+    for (_, a), b in zip(mine.iterrows(), theirs):
+        assert (a["stable_states"], a["regimes"]) == (b["stable_states"], b["regimes"])
+        assert a["mdot_star_min"] == pytest.approx(b["mdot_star_min"], rel=1e-9)
+        assert a["mdot_star_max"] == pytest.approx(b["mdot_star_max"], rel=1e-9)
+    # and the hysteresis interval there is bounded by the loci's ṁ* minimum and maximum at that θ (located by
+    # Newton on the fold system, independently of the sweep): to the sweeps' accuracy of ṁ* extrema
+    m = smooth_map.map
+    at = m[np.isclose(m["theta_deg"], theta, rtol=0, atol=1e-12)].set_index("kind")
+    multi = mine[mine["stable_states"] >= 2]
+    assert multi["mdot_star_min"].min() == pytest.approx(at.loc["mdot_min", "mdot_star"], rel=1e-9)
+    assert multi["mdot_star_max"].max() == pytest.approx(at.loc["mdot_max", "mdot_star"], rel=1e-9)
+
+
+@pytest.mark.parametrize("theta", [15.1375, 15.6875, 15.9625])
+def test_stable_states_along_the_loci_equal_an_ordinary_sweeps_count(smooth_map, theta):
+    from chutecli.workflows import sweep
+
+    m = smooth_map.map
+    at = m[np.isclose(m["theta_deg"], theta, rtol=0, atol=1e-12)]
+    assert len(at) == 6 and set(at["point"]) == {"sweep"}  # one crossing of each locus
+    branches = sweep(load_case(SMOOTH), theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41).branches
+    for _, r in at.iterrows():
+        assert r["stable_states"] == _stable_count(branches, r["mdot_star"]), r
+    # the feeds at the ṁ* fold pair's ends are carried by 2 states (the fold state and one on another branch)
+    assert set(at[at["kind"].str.startswith("mdot")]["stable_states"]) == {2}
+
+
+def test_stable_states_are_filled_exactly_at_the_swept_values(smooth_map):
+    m = smooth_map.map
+    swept = set(np.round(smooth_map.regions["theta_deg"], 9))
+    on = np.isin(np.round(m["theta_deg"], 9), list(swept))
+    assert m.loc[on, "stable_states"].notna().all()
+    assert m.loc[~on, "stable_states"].isna().all() and (~on).sum() > 0
+    assert len(swept) == 15  # 9 region values (one is the start) + 6 check sweeps
