@@ -28,12 +28,15 @@ COLUMN_NOTES = {
         "parameter_value": "its value (empty when the second parameter is theta)",
         "H_over_d": "depth of the fold state [particle diameters]",
         "m_T_star": "hold-up m_T/(rho_p d)", "mdot_star": "flow rate mdot/(rho_p d (g d)^0.5)",
-        "stable_states": "stable states for feeds next to this fold on its multi-valued side, counted by the "
-                         "starting sweep at the locus's starting fold (point = start); empty at every other point "
-                         "(not yet derived from the loci between sweeps)",
+        "stable_states": "stable states carrying this fold's mdot* at its theta (or parameter value), the fold "
+                         "state included when it ends a stable branch (at an mdot* or m_T* fold: the larger count "
+                         "of the two feed intervals it separates), counted by the ordinary sweep there; filled at "
+                         "every point on a swept value (point = start, sweep, or a range end), empty at the "
+                         "other points of the locus",
         "s": "arclength along the locus from its starting fold (weighted norm)",
-        "point": "start (a fold of a sweep) | regular | cusp (an extremum of the second parameter along the "
-                 "locus) | boundary (the locus leaves the parameter or H/d range)",
+        "point": "start (a fold of a sweep) | sweep (the locus's crossing of a swept value, not a start: one "
+                 "Newton solve of the fold system there) | regular | cusp (an extremum of the second parameter "
+                 "along the locus) | boundary (the locus leaves the parameter or H/d range)",
     },
     "cusps.csv": {
         "kind_before": "kind of the locus on one side", "kind_after": "on the other",
@@ -41,6 +44,9 @@ COLUMN_NOTES = {
         "meaning": "what ends there",
     },
     "regions.csv": {
+        "theta_deg": "one row per feed interval at each swept value: the --regions grid across the range (ends "
+                     "included), the starting and the check sweeps; at theta <= delta (no steady flow) one row "
+                     "and no sweep",
         "mdot_star_min": "feed interval, from", "mdot_star_max": "to (inf: beyond every state of the H/d range)",
         "stable_states": "number of kinematically stable states carrying a feed in the interval",
         "regimes": "regimes of those states: loose, collisional | dense, sheared | block on shear layer | "
