@@ -78,6 +78,7 @@ def test_map_files(smooth_map, tmp_path):
     assert m["parameter"].isna().all() and m["parameter_value"].isna().all()  # θ is the second parameter
     meta = json.loads((tmp_path / "map.json").read_text())
     assert meta["second_parameter"] == "theta" and len(meta["loci"]) == 6
+    assert len(meta["regions_at"]) == 15 and meta["regions_at"][0] == 15.0
     assert meta["check_max_relative_difference"] < 1e-6
     for name in ("cusps.csv", "regions.csv", "check.csv", "map.png"):
         assert (tmp_path / name).stat().st_size > 0

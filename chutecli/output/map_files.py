@@ -71,6 +71,8 @@ def map_summary(result) -> dict:
         "H_over_d_range": list(result.H_over_d_range),
         "grid_points": result.grid_points,
         "starting_sweeps": [float(q) for q in result.start_values],
+        "regions_at": sorted({float(q) for q in result.regions["parameter_value" if result.parameter != "theta"
+                                                               else "theta_deg"]}),
         "loci": result.loci_summary,
         "folds_on_traced_loci": result.skipped,
         "cusps": result.cusps.to_dict(orient="records"),
