@@ -65,7 +65,10 @@ class Study:
         d = self.case.to_dict()
         for section in ("output", "sweep", "flow", "name", "description", "parallel"):
             d.pop(section, None)
-        key = json.dumps({"case": d, "hd": list(self.H_over_d_range), "n": self.grid_points}, sort_keys=True, default=str)
+        # "rows": 2 since the rows follow numerics.richardson (extrapolated by default): rows of a folder written
+        # before, the trace grid's own values, are not mixed with them on --resume
+        key = json.dumps({"case": d, "hd": list(self.H_over_d_range), "n": self.grid_points, "rows": 2},
+                         sort_keys=True, default=str)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
@@ -141,7 +144,8 @@ def _task(case, set_values, theta_deg, H_over_d_range, grid_points):
     """One row: trace one inclination of one parameter set (a pure function, for workers)."""
     from .analysis.curves import curve_at
 
-    res = curve_at(case.replace(**set_values), theta_deg, H_over_d_range, grid_points)
+    case = case.replace(**set_values)
+    res = curve_at(case, theta_deg, H_over_d_range, grid_points, richardson=case.numerics.richardson)
     row = {"theta_deg": float(theta_deg), "traced": res is not None}
     if res is None:
         return {**row, "n_curves": 0, "n_branches": 0, "n_stable_branches": 0, "n_jumps": 0, "m_T_star": [],

@@ -46,12 +46,15 @@ def case_key(case) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def curve_at(case, theta_deg, H_over_d_range, grid_points, overrides=(), seed_depths=SEED_DEPTHS, trace_options=None):
+def curve_at(case, theta_deg, H_over_d_range, grid_points, overrides=(), seed_depths=SEED_DEPTHS, trace_options=None,
+             richardson=False):
     """One inclination traced and analysed (an InclinationResult), or None if nothing was found.
 
     ``overrides`` are ``section.key=value`` assignments applied to the case
     first (the fit's parameter values).  Exceptions inside the solver are
     caught: a parameter set where the tracer fails counts as "no curve".
+    ``richardson``: as :func:`chutecli.analysis.inclination.sweep_inclination` (``chute study`` passes
+    ``numerics.richardson``, so that its rows are what ``chute sweep`` reports; compare and fit do not).
     """
     from ..case import apply_overrides
     from .inclination import sweep_inclination
@@ -60,7 +63,7 @@ def curve_at(case, theta_deg, H_over_d_range, grid_points, overrides=(), seed_de
         case = apply_overrides(case, list(overrides))
     try:
         res = sweep_inclination(case, float(theta_deg), tuple(H_over_d_range), int(grid_points), seed_depths=seed_depths,
-                                **(trace_options or {}))
+                                richardson=richardson, **(trace_options or {}))
     except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError):
         return None
     return res if res.points else None
