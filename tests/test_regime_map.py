@@ -198,6 +198,11 @@ def _stable_count(branches, f, rel=1e-5):
     return int(((b["mdot_star_min"] * (1 - rel) <= f) & (f <= b["mdot_star_max"] * (1 + rel))).sum())
 
 
+def _one_grid(case):
+    """The map (loci and regions) is on the trace grid's own terms; chute sweep extrapolates by default."""
+    return case.replace(**{"numerics.richardson": False})
+
+
 # 15.275°, 15.6875°, 15.9625° are values of the default region grid (9 over 15–16.1°) that are neither the start
 # (15.55°) nor a check sweep (15.157 … 15.943°): only the regions ask for a sweep there
 @pytest.mark.parametrize("theta", [15.275, 15.6875])
@@ -205,7 +210,7 @@ def test_regions_between_the_starting_sweeps_equal_an_ordinary_sweep_there(smoot
     from chutecli.analysis.regime_map import region_rows
     from chutecli.workflows import sweep
 
-    case = load_case(SMOOTH)
+    case = _one_grid(load_case(SMOOTH))
     sw = sweep(case, theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41)
     mine = smooth_map.regions[np.isclose(smooth_map.regions["theta_deg"], theta, rtol=0, atol=1e-12)]
     theirs = region_rows(sw.inclinations[0], theta, delta_deg=case.base.wall_friction_angle_deg)
@@ -230,7 +235,7 @@ def test_stable_states_along_the_loci_equal_an_ordinary_sweeps_count(smooth_map,
     m = smooth_map.map
     at = m[np.isclose(m["theta_deg"], theta, rtol=0, atol=1e-12)]
     assert len(at) == 6 and set(at["point"]) == {"sweep"}  # one crossing of each locus
-    branches = sweep(load_case(SMOOTH), theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41).branches
+    branches = sweep(_one_grid(load_case(SMOOTH)), theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41).branches
     for _, r in at.iterrows():
         assert r["stable_states"] == _stable_count(branches, r["mdot_star"]), r
     # the feeds at the ṁ* fold pair's ends are carried by 2 states (the fold state and one on another branch)

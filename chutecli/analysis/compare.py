@@ -209,16 +209,23 @@ class BranchCurve:
         X, Y = (m - m0) / sm, (q - q0) / sq
         if X.size == 1:
             return float(math.hypot(X[0], Y[0])), float(m[0]), float(q[0])
-        ax, ay, bx, by = X[:-1], Y[:-1], X[1:], Y[1:]
-        dx, dy = bx - ax, by - ay
-        L2 = dx * dx + dy * dy
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.where(L2 > 0, -(ax * dx + ay * dy) / L2, 0.0)
-        t = np.clip(t, 0.0, 1.0)
-        px, py = ax + t * dx, ay + t * dy
-        d = np.hypot(px, py)
-        k = int(np.argmin(d))
-        return float(d[k]), float(m0 + px[k] * sm), float(q0 + py[k] * sq)
+        d, px, py, _, _, _, _ = nearest_on_polyline(X, Y)
+        return d, float(m0 + px * sm), float(q0 + py * sq)
+
+
+def nearest_on_polyline(X, Y):
+    """The point of the polyline (X, Y) (≥ 2 vertices) nearest the origin: (distance, x, y, segment index k,
+    position t ∈ [0, 1] along it, segment direction dx, dy)."""
+    ax, ay, bx, by = X[:-1], Y[:-1], X[1:], Y[1:]
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(L2 > 0, -(ax * dx + ay * dy) / L2, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    px, py = ax + t * dx, ay + t * dy
+    d = np.hypot(px, py)
+    k = int(np.argmin(d))
+    return float(d[k]), float(px[k]), float(py[k]), k, float(t[k]), float(dx[k]), float(dy[k])
 
 
 def branch_curves(result):

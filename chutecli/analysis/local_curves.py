@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .compare import REFINE, RESIDUAL_CAP, BranchCurve, compare_points
+from .compare import REFINE, RESIDUAL_CAP, BranchCurve, compare_points, nearest_on_polyline
 
 #: Nodes kept either side of a data point's nearest segment.
 WINDOW = 3
@@ -277,6 +277,13 @@ def _corrected_point(cont, pt):
     res = _correct_on_plane(cont, pt, pt.x, tx, tp, w)
     if res is None:
         return None
+    return _point_from_correction(cont, pt, res, boundary, w)
+
+
+def _point_from_correction(cont, pt, res, boundary, w):
+    """The continuation point of a corrector result ``res`` = (x, p, bordered LU) for the node ``pt``, with the
+    tangent there: from the bordered system already factored, or, at a range boundary (corrected at fixed p),
+    computed afresh; oriented as the node's."""
     x, p, lin = res
     if boundary:
         ntx, ntp = cont.tangent(x, p, ref=(pt.tangent_x, pt.tangent_p))
@@ -319,14 +326,7 @@ def _correct_piece(cont, piece: Piece):
             res = _correct_on_plane(cont, pt, pt.x, tx, tp, w)
         if res is None:
             raise LocalFailure("corrector failed")
-        x, p, lin = res
-        if boundary:
-            ntx, ntp = cont.tangent(x, p, ref=(pt.tangent_x, pt.tangent_p))
-        else:
-            rhs = np.zeros(x.size + 1)
-            rhs[-1] = 1.0
-            ntx, ntp = cont._normalise(*lin.solve(rhs), w, (pt.tangent_x, pt.tangent_p))
-        out.append(cont.point(x, p, ntx, ntp, pt.s, 0, pt.kind))
+        out.append(_point_from_correction(cont, pt, res, boundary, w))
     return out
 
 
@@ -461,16 +461,8 @@ def _nearest_on_dense(curve: BranchCurve, m0, q0, sm, sq):
     """(d, P, k, t, segment direction) on the dense polyline of ``curve``: as BranchCurve.nearest, with where."""
     m, q = curve.dense()
     X, Y = (m - m0) / sm, (q - q0) / sq
-    ax, ay, bx, by = X[:-1], Y[:-1], X[1:], Y[1:]
-    dx, dy = bx - ax, by - ay
-    L2 = dx * dx + dy * dy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(L2 > 0, -(ax * dx + ay * dy) / L2, 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    px, py = ax + t * dx, ay + t * dy
-    d = np.hypot(px, py)
-    k = int(np.argmin(d))
-    return float(d[k]), np.array([px[k], py[k]]), k, float(t[k]), np.array([dx[k], dy[k]]), X.size - 1
+    d, px, py, k, t, dx, dy = nearest_on_polyline(X, Y)
+    return d, np.array([px, py]), k, t, np.array([dx, dy]), X.size - 1
 
 
 def branch_sensitivities(case, theta_deg, result, branches, points, perturbed, steps, grid_points, delta=None):
