@@ -171,7 +171,9 @@ def test_the_answer_is_the_same_with_kernels_and_on_the_numpy_path(tmp_path):
         out_k, csv_k, sum_k = _solve_outputs(tmp_path / "kernels")
     with kernels(False):
         out_n, csv_n, sum_n = _solve_outputs(tmp_path / "numpy")
-    assert out_n.replace("numpy", "kernels") == out_k
+    # rich wraps a long output path at the terminal width, and "numpy" is shorter than "kernels":
+    # compare every character but the whitespace rich puts where it breaks the lines
+    assert "".join(out_n.replace("numpy", "kernels").split()) == "".join(out_k.split())
     assert csv_k.keys() == csv_n.keys() and csv_k
     for name in csv_k:
         # The two paths agree to round-off (~1e-13), so a number printed with 10 digits can differ in
