@@ -1196,8 +1196,13 @@ class MapResult(_FormerNames):
     start_values : tuple
         The parameter values of the starting sweeps.
     sweeps : tuple of chutecli.analysis.inclination.InclinationResult
-        The starting (and check) sweeps.
+        The starting (and check) sweeps, and any region value the loci could not carry a sweep to.
     seconds : float
+    shading : DataFrame
+        The feed intervals with 2 or more stable states on a fine grid of the range (analysis.regime_map
+        .shading_rows), carried along the loci: what map.png fills.
+    regions_derived : tuple
+        The region values whose regions.csv rows were carried along the loci from a sweep (not swept).
     """
 
     case: Case
@@ -1215,6 +1220,8 @@ class MapResult(_FormerNames):
     start_values: tuple
     sweeps: tuple
     seconds: float = 0.0
+    shading: Any = None
+    regions_derived: tuple = ()
 
     def to_files(self, folder, plot: bool = True) -> Path:
         """Write exactly the files of ``chute map`` (map.csv, cusps.csv, regions.csv, map.json, map.png and,
@@ -1330,7 +1337,6 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
     with executor(jobs, _scheduler("map", scheduler, case)) as ex:
         sweeps = {}
         todo = qs + [q for q in checks if q not in qs]
-        todo += [q for q in region_qs if q not in todo]
         note(Step(f"map {case.name}: sweeping {len(todo)} values ({', '.join(label(q) for q in todo)})", 0,
                   len(todo)))
         # The sweeps are all submitted at once; the loci of the first start are submitted as soon as its sweep
@@ -1347,8 +1353,9 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
 
         loci, skipped = [], []
         conts = {name: setup.continuation(name)[1] for name in ("parameter", "flow_rate", "holdup")}
-        for q in qs:
-            sweep_at(q)
+
+        def continue_from(q):
+            """Continue the folds of the sweep at q that lie on no traced locus."""
             pending = []
             for st in sweeps[q][1]:
                 on = next((L.index for L in loci if rm.lies_on(setup, L, st, conts[st.name])), None)
@@ -1357,7 +1364,7 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                 else:
                     skipped.append({"kind": st.kind, "at": q, "H_over_d": float(np.exp(st.p)), "on_locus": on})
             if not pending:
-                continue
+                return
             note(Step(f"map {case.name}: continuing {len(pending)} folds from {label(q)}", 0, len(pending)))
             new = []
             for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in pending]),
@@ -1373,24 +1380,61 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                     continue
                 L.index = len(loci)
                 loci.append(L)
+
+        for q in qs:
+            sweep_at(q)
+            continue_from(q)
         for q in todo:
             sweep_at(q)
+
+        # Regions at the --regions values: carried from the nearest swept value along the loci where no event
+        # lies between (rm.Carrier); a value that cannot be carried is swept (and its untraced folds continued).
+        def carrier():
+            return rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
+                              rm.map_events(loci, q_range), exact_at=region_qs)
+
+        carry = carrier()
+        more = [q for q in region_qs if q not in sweeps and carry.branches_at(q, exact=True) is None]
+        if more:
+            note(Step(f"map {case.name}: sweeping {len(more)} values the loci cannot carry to "
+                      f"({', '.join(label(q) for q in more)})", 0, len(more)))
+            for i, res in ex.map_unordered(rm.initial_sweep, [(setup, q) for q in more]):
+                sweeps[more[i]] = res
+            for q in more:
+                continue_from(q)
+            carry = carrier()
 
     start_results = {q: sweeps[q][0] for q in sweeps}
     region_list = []
     pname = "" if parameter == "theta" else parameter
+    xname = "theta_deg" if parameter == "theta" else "parameter_value"
     for q in sorted(below):
         region_list += rm.region_rows(None, q, pname, np.nan, delta)
-    for q in sorted(start_results):
+    derived_at = []
+    for q in sorted(set(start_results) | set(region_qs)):
         th = q if parameter == "theta" else fixed
-        region_list += rm.region_rows(start_results[q], th, pname, np.nan if parameter == "theta" else q, delta)
+        base = {"theta_deg": th, "parameter": pname, "parameter_value": np.nan if parameter == "theta" else q}
+        if q in start_results:
+            region_list += rm.region_rows(start_results[q], th, pname, base["parameter_value"], delta)
+        else:
+            region_list += rm.interval_rows(base, [b[:3] for b in carry.branches_at(q, exact=True)])
+            derived_at.append(q)
     from .output import map_files as mf
 
     regions_frame = _frame(region_list, mf.REGION_COLUMNS)
-    # every locus's crossing of every swept value is a map point whose stable states the sweep there counts
+    # every locus's crossing of every swept or region value is a map point (one Newton solve of the fold system)
     swept = sorted(set(start_results) - set(qs))
-    rows = [r for L in loci for r in rm.locus_rows(setup, L, rm.crossings(setup, L, swept, conts[L.start.name]))]
-    _count_stable_states(rows, regions_frame, parameter)
+    rows = []
+    for L in loci:
+        extra = rm.crossings(setup, L, swept, conts[L.start.name])
+        extra += rm.crossings(setup, L, derived_at, conts[L.start.name], point="region")
+        rows += rm.locus_rows(setup, L, extra)
+    for r in rows:  # stable_states at every point whose value the loci carry a sweep's branches to
+        q = r[xname]
+        stable = carry.branches_at(q, exact=q in derived_at or q in start_results) if r["point"] != "cusp" else None
+        if stable is not None:
+            r["stable_states"] = rm.count_carrying(stable, r["mdot_star"])
+    shading = _frame(rm.shading_rows(carry, q_range), rm.SHADING_COLUMNS)
     cusp_rows = rm.classify_cusps([r for L in loci for r in rm.cusp_rows(setup, L)])
     check_rows = []
     for q in checks:
@@ -1405,31 +1449,6 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                      grid_points=n, map=_frame(rows, mf.MAP_COLUMNS), cusps=_frame(cusp_rows, mf.CUSP_COLUMNS),
                      regions=regions_frame, check=_frame(check_rows, mf.CHECK_COLUMNS), loci_summary=summary,
                      skipped=skipped, start_values=tuple(qs), sweeps=tuple(sweeps[q][0] for q in sorted(sweeps)),
-                     seconds=time.perf_counter() - t0)
+                     seconds=time.perf_counter() - t0, shading=shading, regions_derived=tuple(derived_at))
 
 
-#: A fold's ṁ* and an end of the sweep's feed intervals within this relative distance are the same point: the
-#: sweep locates an m_T* extremum to 1e-9 in arclength, which puts its ṁ* (linear in arclength there) ~1e-6 off.
-SAME_EDGE = 1e-5
-
-
-def _count_stable_states(rows, regions, parameter):
-    """stable_states of the map rows at a swept value (a start, a locus's crossing of a sweep, a range end):
-    the number of stable states the sweep there finds carrying the fold's ṁ*, the fold state included when it
-    ends a stable branch — at an ṁ* or m_T* fold (an end of the sweep's feed intervals, within
-    :data:`SAME_EDGE`) the larger of the counts of the two intervals it separates.  Elsewhere it stays
-    empty."""
-    xname = "theta_deg" if parameter == "theta" else "parameter_value"
-    for r in rows:
-        here = regions[np.isclose(regions[xname], r[xname], rtol=0, atol=1e-12)]
-        if not len(here):
-            continue
-        f = r["mdot_star"]
-        edges = here["mdot_star_min"].to_numpy()
-        j = int(np.argmin(np.abs(edges - f)))
-        if abs(edges[j] - f) <= SAME_EDGE * abs(f):
-            counts = here["stable_states"].iloc[max(j - 1, 0):j + 1]
-        else:
-            counts = here[(here["mdot_star_min"] <= f) & (f < here["mdot_star_max"])]["stable_states"]
-        if len(counts):
-            r["stable_states"] = int(counts.max())

@@ -203,22 +203,38 @@ def _one_grid(case):
     return case.replace(**{"numerics.richardson": False})
 
 
+#: The sweep locates an m_T* extremum to ~1e-9 in arclength, where ṁ* is linear in arclength: its ṁ* is ~1e-6
+#: off (measured 1.03e-6 at 15.275°); the map's is the fold system's, to solver tolerance.  ṁ* extrema (quadratic
+#: there) and the H/d range ends agree to far better.
+MT_FOLD_MDOT = 3e-6
+
+
+def _edge_tolerance(at, f):
+    """rel tolerance of a regions.csv edge f against a sweep's: MT_FOLD_MDOT at an m_T* fold of the map there."""
+    mt = at[at["kind"] == "m_T_turn"]["mdot_star"].to_numpy()
+    return MT_FOLD_MDOT if np.any(np.abs(mt / f - 1.0) < 1e-5) else 1e-9
+
+
 # 15.275°, 15.6875°, 15.9625° are values of the default region grid (9 over 15–16.1°) that are neither the start
-# (15.55°) nor a check sweep (15.157 … 15.943°): only the regions ask for a sweep there
+# (15.55°) nor a check sweep (15.157 … 15.943°): the map carries the nearest sweep's stable branches there along
+# the loci (and the H/d range ends along fixed-depth tracks), no sweep is run there
 @pytest.mark.parametrize("theta", [15.275, 15.6875])
 def test_regions_between_the_starting_sweeps_equal_an_ordinary_sweep_there(smooth_map, theta):
     from chutecli.analysis.regime_map import region_rows
     from chutecli.workflows import sweep
 
+    assert any(abs(q - theta) < 1e-12 for q in smooth_map.regions_derived)  # carried, not swept
     case = _one_grid(load_case(SMOOTH))
     sw = sweep(case, theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41)
     mine = smooth_map.regions[np.isclose(smooth_map.regions["theta_deg"], theta, rtol=0, atol=1e-12)]
     theirs = region_rows(sw.inclinations[0], theta, delta_deg=case.base.wall_friction_angle_deg)
+    at = smooth_map.map[np.isclose(smooth_map.map["theta_deg"], theta, rtol=0, atol=1e-12)]
     assert len(mine) == len(theirs) >= 5
     for (_, a), b in zip(mine.iterrows(), theirs):
         assert (a["stable_states"], a["regimes"]) == (b["stable_states"], b["regimes"])
-        assert a["mdot_star_min"] == pytest.approx(b["mdot_star_min"], rel=1e-9)
-        assert a["mdot_star_max"] == pytest.approx(b["mdot_star_max"], rel=1e-9)
+        for key in ("mdot_star_min", "mdot_star_max"):
+            if b[key] > 0 and np.isfinite(b[key]):
+                assert a[key] == pytest.approx(b[key], rel=_edge_tolerance(at, b[key])), (key, b)
     # and the hysteresis interval there is bounded by the loci's ṁ* minimum and maximum at that θ (located by
     # Newton on the fold system, independently of the sweep): to the sweeps' accuracy of ṁ* extrema
     m = smooth_map.map
@@ -234,7 +250,7 @@ def test_stable_states_along_the_loci_equal_an_ordinary_sweeps_count(smooth_map,
 
     m = smooth_map.map
     at = m[np.isclose(m["theta_deg"], theta, rtol=0, atol=1e-12)]
-    assert len(at) == 6 and set(at["point"]) == {"sweep"}  # one crossing of each locus
+    assert len(at) == 6 and set(at["point"]) == {"region"}  # one crossing of each locus at a region value
     branches = sweep(_one_grid(load_case(SMOOTH)), theta_deg=theta, H_over_d_range=(2.5, 20.0), grid_points=41).branches
     for _, r in at.iterrows():
         assert r["stable_states"] == _stable_count(branches, r["mdot_star"]), r
@@ -242,10 +258,56 @@ def test_stable_states_along_the_loci_equal_an_ordinary_sweeps_count(smooth_map,
     assert set(at[at["kind"].str.startswith("mdot")]["stable_states"]) == {2}
 
 
-def test_stable_states_are_filled_exactly_at_the_swept_values(smooth_map):
+def test_stable_states_are_filled_at_every_point(smooth_map):
     m = smooth_map.map
+    assert smooth_map.cusps.empty and m["stable_states"].notna().all()  # no event in 15–16.1°: all carried
+    assert len(set(np.round(smooth_map.regions["theta_deg"], 9))) == 15  # 9 region values (one the start) + 6 checks
+    assert len(smooth_map.sweeps) == 7  # the start and the check sweeps: no region value needed one
+
+
+def _regular_points(m, k=3):
+    """k regular locus points, of different loci, at values that are no swept or region value."""
+    pts = m[m["point"] == "regular"]
+    picks = []
+    for locus in (0, 2, 5):
+        rows = pts[pts["locus"] == locus]
+        picks.append(rows.iloc[len(rows) // 3 + len(picks)])
+    return picks[:k]
+
+
+def test_stable_states_at_points_between_swept_values_equal_an_ordinary_sweeps_count(smooth_map):
+    """Issue 17: stable_states at locus points whose θ is neither a start, a check nor a region value (carried
+    along the loci from the nearest sweep) equal the count of an ordinary one-grid sweep at that θ."""
+    from chutecli.workflows import sweep
+
     swept = set(np.round(smooth_map.regions["theta_deg"], 9))
-    on = np.isin(np.round(m["theta_deg"], 9), list(swept))
-    assert m.loc[on, "stable_states"].notna().all()
-    assert m.loc[~on, "stable_states"].isna().all() and (~on).sum() > 0
-    assert len(swept) == 15  # 9 region values (one is the start) + 6 check sweeps
+    for r in _regular_points(smooth_map.map):
+        assert round(r["theta_deg"], 9) not in swept
+        branches = sweep(_one_grid(load_case(SMOOTH)), theta_deg=float(r["theta_deg"]), H_over_d_range=(2.5, 20.0),
+                         grid_points=41).branches
+        assert r["stable_states"] == _stable_count(branches, r["mdot_star"]), r
+
+
+def test_shaded_intervals_between_swept_values_equal_an_ordinary_sweeps(smooth_map):
+    """map.png's carried hysteresis intervals at two values of its fine grid that are no swept or region
+    value: the number of stable states at every feed between their ends equals an ordinary sweep's, and the
+    ends agree to 1e-4 (they are cubic splines of the loci in arclength between points up to 0.3 apart, for
+    a figure: 1.5e-5 measured at N = 41)."""
+    from chutecli.analysis.regime_map import region_rows
+    from chutecli.workflows import sweep
+
+    sh = smooth_map.shading
+    swept = set(np.round(smooth_map.regions["theta_deg"], 9))
+    grid = sorted(q for q in set(sh["theta_deg"]) if round(q, 9) not in swept)
+    for theta in (grid[len(grid) // 4], grid[(3 * len(grid)) // 4]):
+        mine = sh[sh["theta_deg"] == theta]
+        sw = sweep(_one_grid(load_case(SMOOTH)), theta_deg=float(theta), H_over_d_range=(2.5, 20.0), grid_points=41)
+        theirs = [r for r in region_rows(sw.inclinations[0], theta) if r["stable_states"] >= 2]
+        edges = sorted({e for r in theirs for e in (r["mdot_star_min"], r["mdot_star_max"])})
+        for a, b in zip(edges[:-1], edges[1:]):
+            f = np.sqrt(a * b)
+            n_sweep = sum(r["stable_states"] for r in theirs if r["mdot_star_min"] <= f <= r["mdot_star_max"])
+            n_map = mine[(mine["mdot_star_min"] <= f) & (f <= mine["mdot_star_max"])]["stable_states"]
+            assert n_map.tolist() == [n_sweep], (theta, f)
+        assert mine["mdot_star_min"].min() == pytest.approx(edges[0], rel=1e-4)
+        assert mine["mdot_star_max"].max() == pytest.approx(edges[-1], rel=1e-4)

@@ -159,6 +159,7 @@ def initial_sweep(setup: MapSetup, q: float):
     cont = Continuation(ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing),
                         **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
     result = analyse(trace, cont, case_name=case.name)
+    result.stable_branches = stable_branches(trace, result)  # what regions between swept values start from
     result.seconds = time.perf_counter() - t0
     starts = [FoldStart(fold_kind(e.name, e.kind), float(q), k, e.point.x, e.point.p, e.point.tangent_x,
                         e.point.tangent_p, dict(e.point.values))
@@ -319,9 +320,9 @@ def near_singular_point(locus: Locus, why, point, cusp_rows, parameter):
 # Tables
 # ---------------------------------------------------------------------------
 
-def crossings(setup: MapSetup, locus: Locus, qs, cont=None):
+def crossings(setup: MapSetup, locus: Locus, qs, cont=None, point="sweep"):
     """The locus's points at the parameter values ``qs`` that are not points of it already (each one Newton
-    solve of the fold system at fixed q): [(FoldPoint with kind "sweep", map kind)]."""
+    solve of the fold system at fixed q): [(FoldPoint with kind ``point``, map kind)]."""
     import dataclasses
 
     out = []
@@ -332,7 +333,7 @@ def crossings(setup: MapSetup, locus: Locus, qs, cont=None):
             # the map kind of the nearest point that is not itself a cusp (a kind flips only at a cusp)
             near = sorted(range(len(locus.points)), key=lambda i: abs(locus.points[i].s - hit.s))
             i = next((i for i in near if locus.points[i].kind != "cusp"), near[0])
-            out.append((dataclasses.replace(hit, kind="sweep"), locus.kinds[i]))
+            out.append((dataclasses.replace(hit, kind=point), locus.kinds[i]))
     return out
 
 
@@ -481,4 +482,331 @@ def classify_cusps(rows):
         if len(kinds) > 1:
             r["meaning"] = ("singular point of the curves (loci of every kind meet): an isola is born or dies, "
                             "or curves split and rejoin")
+    return rows
+
+
+# ---------------------------------------------------------------------------
+# Stable branches carried between swept values along the loci
+# ---------------------------------------------------------------------------
+
+@dataclass
+class BranchEnd:
+    """One end of a stable branch of a sweep: where its feed interval ends."""
+
+    kind: str  # "flow_rate" / "holdup": a fold (an ṁ* or m_T* extremum), on a locus; "boundary": the H/d range
+    mdot: float  # ṁ* there
+    holdup: float  # m_T* there
+    p: float  # ln(H/d) there
+    x: np.ndarray | None = None  # the state, at a boundary end (the fixed-depth track starts from it)
+
+
+@dataclass
+class StableBranch:
+    """A kinematically stable branch of a sweep (analysis.branches): its two ends by ṁ*, its regimes."""
+
+    index: int
+    low: BranchEnd
+    high: BranchEnd
+    regimes: tuple
+
+
+def _branch_end(point, why):
+    if why in ("event:flow_rate", "event:holdup"):
+        return BranchEnd(why.split(":")[1], point.values["flow_rate"], point.values["holdup"], point.p)
+    if why == "left the parameter range" and point.kind == "boundary":
+        return BranchEnd("boundary", point.values["flow_rate"], point.values["holdup"], point.p, point.x)
+    return BranchEnd(why, point.values["flow_rate"], point.values["holdup"], point.p)
+
+
+def stable_branches(trace, result):
+    """The stable branches of one traced inclination, with what ends each (for :func:`carried_branches`)."""
+    from .branches import split_branches
+
+    rows = {r["branch"]: r for r in result.branches}
+    out = []
+    for b in split_branches(trace.curves):
+        if not b.stable:
+            continue
+        ends = sorted([_branch_end(b.points[0], b.start_kind), _branch_end(b.points[-1], b.end_kind)],
+                      key=lambda e: e.mdot)
+        out.append(StableBranch(b.index, ends[0], ends[1], tuple(rows[b.index]["regimes"])))
+    return out
+
+
+def negligible(low: BranchEnd, high: BranchEnd):
+    """analysis.branches.NEGLIGIBLE on a monotone branch's ends: a cusp of the curve between two folds."""
+    from .branches import NEGLIGIBLE
+
+    folds = low.kind in ("flow_rate", "holdup") and high.kind in ("flow_rate", "holdup")
+    dm = abs(high.mdot - low.mdot) < NEGLIGIBLE * max(abs(high.mdot), abs(low.mdot))
+    dh = abs(high.holdup - low.holdup) < NEGLIGIBLE * max(abs(high.holdup), abs(low.holdup))
+    return bool(folds and dm and dh)
+
+
+def interval_rows(base, stable):
+    """regions.csv rows from stable branches [(ṁ* low, ṁ* high, regimes)]: the feed intervals with 0, 1,
+    2, … stable states (as :func:`region_rows` forms them from a sweep's branches)."""
+    if not stable:
+        return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0, "regimes": "none"}]
+    edges = sorted({0.0} | {lo for lo, _, _ in stable} | {hi for _, hi, _ in stable})
+    rows = []
+    for a, c in zip(edges[:-1], edges[1:]):
+        mid = 0.5 * (a + c)
+        on = [r for lo, hi, r in stable if lo <= mid <= hi]
+        regimes = "; ".join(dict.fromkeys(x for r in on for x in r)) or "none"
+        row = {**base, "mdot_star_min": a, "mdot_star_max": c, "stable_states": len(on), "regimes": regimes}
+        if rows and rows[-1]["stable_states"] == len(on) and rows[-1]["regimes"] == regimes:
+            rows[-1]["mdot_star_max"] = c
+        else:
+            rows.append(row)
+    rows.append({**base, "mdot_star_min": edges[-1], "mdot_star_max": np.inf, "stable_states": 0,
+                 "regimes": "none within the H/d range"})
+    return rows
+
+
+def count_carrying(stable, f, rel=1e-5):
+    """Stable states carrying feed f, a branch whose end is within ``rel`` of f included (the fold state
+    itself when f is a fold's ṁ*; a sweep locates the ṁ* of an m_T* extremum to ~1e-6)."""
+    return int(sum(b[0] * (1 - rel) <= f <= b[1] * (1 + rel) for b in stable))
+
+
+class LocusSpline:
+    """A locus's q, ln ṁ*, ln m_T* and ln(H/d) as cubic splines in its arclength (cheap values between its
+    points; a crossing to solver accuracy is :func:`locus_at`)."""
+
+    def __init__(self, locus: Locus):
+        from scipy.interpolate import CubicSpline
+
+        pts, s = [], []
+        for pt in locus.points:
+            if not s or pt.s > s[-1] + 1e-12:
+                pts.append(pt)
+                s.append(pt.s)
+        self.s = np.array(s)
+        self.q = np.array([pt.q for pt in pts])
+        vals = np.array([[np.log(pt.values["flow_rate"]), np.log(pt.values["holdup"]), pt.values["p"]]
+                         for pt in pts])
+        self.ok = len(s) >= 2
+        if self.ok:
+            kind = "not-a-knot" if len(s) >= 4 else "natural"
+            self._q = CubicSpline(self.s, self.q, bc_type=kind)
+            self._v = CubicSpline(self.s, vals, axis=0, bc_type=kind)
+
+    def values(self, s):
+        v = self._v(s)
+        return {"flow_rate": float(np.exp(v[0])), "holdup": float(np.exp(v[1])), "p": float(v[2])}
+
+    def carry(self, s0, q0, q):
+        """The arclength where the locus, walked from s0 (at q0) with q moving towards q, reaches q; None
+        when it ends first.  (Between two events q is monotone along that walk.)"""
+        from scipy.optimize import brentq
+
+        if q == q0:
+            return s0
+        i = int(np.clip(np.searchsorted(self.s, s0) - 1, 0, len(self.s) - 2))
+        slope = self._q(s0, 1)
+        if slope == 0.0:
+            return None
+        d = 1 if slope * (q - q0) > 0 else -1
+        knots = self.s[i + 1:] if d > 0 else self.s[:i + 1][::-1]
+        a = s0
+        at = 1e-12 * max(1.0, abs(q))  # a spline's value at its knot is its data to round-off only
+        for b in knots:
+            if abs(self._q(b) - q) <= at:
+                return float(b)
+            if (self._q(a) - q) * (self._q(b) - q) <= 0.0:
+                return float(brentq(lambda t: float(self._q(t)) - q, min(a, b), max(a, b), xtol=1e-13))
+            a = b
+        return None
+
+
+def map_events(loci, q_range):
+    """Values of the second parameter where the stable-state topology may change: cusps and singular
+    points, a locus leaving the H/d range, a locus ending for any other reason inside the range."""
+    lo, hi = q_range
+    at_edge = 1e-9 * max(1.0, abs(lo), abs(hi))
+    out = set()
+    for L in loci:
+        out.update(float(c.q) for c in L.cusps)
+        for pt, why in zip((L.points[0], L.points[-1]), L.ends):
+            if why != "left the range of q" and lo + at_edge < pt.q < hi - at_edge:
+                out.add(float(pt.q))
+    return sorted(out)
+
+
+class Carrier:
+    """Stable branches of the sweeps carried to other values of the second parameter along the loci.
+
+    Between two events (:func:`map_events`) the curves keep their topology: every stable branch of the
+    nearest swept value on the same side of every event is still there, its ends on the same loci (or at
+    the same end of the H/d range, followed by :func:`numerics.chute_folds.fixed_depth_track`), only moved.
+    The feed intervals at q are then formed from the moved ends exactly as a sweep's are.  A value with an
+    event between it and every swept value, or an end that cannot be matched or followed, is not derived
+    (None).
+    """
+
+    def __init__(self, setup: MapSetup, loci, swept, conts, events, exact_at=()):
+        self.setup, self.loci, self.conts, self.events = setup, loci, conts, events
+        self.swept = dict(swept)  # q → [StableBranch]
+        self.splines = {L.index: LocusSpline(L) for L in loci}
+        self.matches = {}  # (q_r, branch, "low"/"high") → (locus index, s) or None
+        self.tracks = {}  # (q_r, branch, which) → (qs, mdot, holdup) of the fixed-depth track
+        self.exact_at = sorted(float(q) for q in exact_at)
+        self._memo, self._track_splines = {}, {}
+        span = setup.q_range[1] - setup.q_range[0]
+        self.max_dq = span / 64.0
+
+    # --- where from -------------------------------------------------------
+    def reference(self, q):
+        """The nearest swept value with no event between it and q (inclusive), or None."""
+        at = 1e-12 * max(1.0, abs(q))
+        for r in sorted(self.swept, key=lambda r: (abs(r - q), r)):
+            a, b = min(r, q), max(r, q)
+            if not any(a - at <= e <= b + at for e in self.events):
+                return r
+        return None
+
+    def _match(self, r, br: StableBranch, which):
+        key = (r, br.index, which)
+        if key not in self.matches:
+            end = getattr(br, which)
+            best = None
+            for L in self.loci:
+                if L.start.name != end.kind:
+                    continue
+                for hit in locus_at(self.setup, L, r, self.conts.get(end.kind), near_p=end.p):
+                    v = hit.values
+                    d = abs(v[end.kind] / (end.mdot if end.kind == "flow_rate" else end.holdup) - 1.0)
+                    if d < 1e-6 and abs(v["p"] - end.p) < 1e-4 and (best is None or d < best[0]):
+                        best = (d, L.index, hit.s)
+            self.matches[key] = None if best is None else best[1:]
+        return self.matches[key]
+
+    def _track(self, r, br: StableBranch, which):
+        from ..numerics.chute_folds import fixed_depth_track
+
+        key = (r, br.index, which)
+        if key not in self.tracks:
+            end = getattr(br, which)
+            lo, hi = self.setup.q_range
+            others = sorted(self.swept)
+            k = others.index(r)
+            left = others[k - 1] if k > 0 else lo
+            right = others[k + 1] if k + 1 < len(others) else hi
+            chute = self.setup.chute(self.setup.grid())
+            tol = self.setup.case.numerics.tolerance
+            qs, mdot, hold = [r], [end.mdot], [end.holdup]
+            for far in (left, right):
+                grid = np.linspace(r, far, max(2, int(np.ceil(abs(far - r) / self.max_dq)) + 1))[1:]
+                extra = [e for e in self.exact_at if min(r, far) < e < max(r, far)]
+                targets = sorted(set(grid.tolist()) | set(extra), key=lambda t: abs(t - r))
+                for q, _, v in fixed_depth_track(chute, end.x, end.p, r, targets, tol, self.max_dq):
+                    qs.append(q)
+                    mdot.append(v["flow_rate"])
+                    hold.append(v["holdup"])
+            qs, first = np.unique(np.array(qs), return_index=True)  # sorted, each value once
+            self.tracks[key] = (qs, np.array(mdot)[first], np.array(hold)[first])
+        return self.tracks[key]
+
+    def _end_at(self, r, br, which, q, exact):
+        """(ṁ*, m_T*, identity) of a branch end carried from r to q, or None; the identity (r, branch, which
+        end) is the same at every value carried from r."""
+        end = getattr(br, which)
+        if q == r:
+            return end.mdot, end.holdup, (r, br.index, which)
+        if end.kind in ("flow_rate", "holdup"):
+            m = self._match(r, br, which)
+            if m is None:
+                return None
+            index, s0 = m
+            sp = self.splines[index]
+            s = sp.carry(s0, r, q) if sp.ok else None
+            if s is None:
+                return None
+            if exact:
+                L = self.loci[index]
+                v = sp.values(s)
+                hits = locus_at(self.setup, L, q, self.conts.get(end.kind), near_p=v["p"])
+                if not hits:
+                    return None
+                hit = min(hits, key=lambda h: abs(h.s - s))
+                return hit.values["flow_rate"], hit.values["holdup"], (r, br.index, which)
+            v = sp.values(s)
+            return v["flow_rate"], v["holdup"], (r, br.index, which)
+        if end.kind == "boundary" and end.x is not None:
+            qs, mdot, hold = self._track(r, br, which)
+            if not qs[0] - 1e-12 <= q <= qs[-1] + 1e-12:
+                return None
+            j = np.flatnonzero(np.abs(qs - q) <= 1e-12 * max(1.0, abs(q)))
+            if len(j):
+                return float(mdot[j[0]]), float(hold[j[0]]), (r, br.index, which)
+            if len(qs) < 2:
+                return None
+            key = (r, br.index, which)
+            if key not in self._track_splines:
+                from scipy.interpolate import CubicSpline
+
+                kind = "not-a-knot" if len(qs) >= 4 else "natural"
+                self._track_splines[key] = CubicSpline(qs, np.log(np.column_stack([mdot, hold])), axis=0,
+                                                       bc_type=kind)
+            m, h = np.exp(self._track_splines[key](q))
+            return float(m), float(h), (r, br.index, which)
+        return None
+
+    def branches_at(self, q, exact=False):
+        """[(ṁ* low, ṁ* high, regimes, (identity low, identity high))] of the stable, not negligible branches
+        at q, or None when q cannot be derived.  ``exact``: fold ends by Newton on the fold system at q
+        (else from the loci's splines)."""
+        key = (float(q), bool(exact))
+        if key not in self._memo:
+            self._memo[key] = self._branches_at(float(q), exact)
+        return self._memo[key]
+
+    def _branches_at(self, q, exact):
+        r = self.reference(q)
+        if r is None:
+            return None
+        out = []
+        for br in self.swept[r]:
+            a = self._end_at(r, br, "low", q, exact)
+            b = self._end_at(r, br, "high", q, exact)
+            if a is None or b is None:
+                return None
+            lo_end = BranchEnd(br.low.kind, a[0], a[1], 0.0)
+            hi_end = BranchEnd(br.high.kind, b[0], b[1], 0.0)
+            if negligible(lo_end, hi_end):
+                continue
+            (lo, ilo), (hi, ihi) = sorted([(a[0], a[2]), (b[0], b[2])])
+            out.append((lo, hi, br.regimes, (ilo, ihi)))
+        return out
+
+
+SHADING_COLUMNS = ["theta_deg", "parameter_value", "mdot_star_min", "mdot_star_max", "stable_states", "edge_low",
+                   "edge_high", "reference"]
+#: Values of the fine grid on which map.png's hysteresis regions are carried (plus the swept values).
+SHADING_POINTS = 241
+
+
+def shading_rows(carrier: Carrier, q_range, points=SHADING_POINTS):
+    """The feed intervals with ≥ 2 stable states at a fine grid of the range, carried along the loci (from
+    the loci's splines and the fixed-depth tracks): one row per interval, with the identities of the branch
+    ends bounding it (a locus, or an end of the H/d range followed from a sweep) and the swept value carried
+    from, so that map.png joins an interval to the next value's only where both are bounded by the same
+    ends."""
+    theta = carrier.setup.parameter == "theta"
+    qs = sorted(set(np.linspace(q_range[0], q_range[1], points).tolist()) | set(carrier.swept))
+    rows = []
+    for q in qs:
+        stable = carrier.branches_at(q)
+        if stable is None:
+            continue
+        r = carrier.reference(q)
+        ends = sorted({(lo, ilo) for lo, _, _, (ilo, _) in stable} | {(hi, ihi) for _, hi, _, (_, ihi) in stable})
+        for (a, ia), (c, ic) in zip(ends[:-1], ends[1:]):
+            mid = 0.5 * (a + c)
+            n = sum(lo <= mid <= hi for lo, hi, _, _ in stable)
+            if n >= 2:
+                rows.append({"theta_deg": q if theta else carrier.setup.theta_deg,
+                             "parameter_value": np.nan if theta else q, "mdot_star_min": a, "mdot_star_max": c,
+                             "stable_states": n, "edge_low": repr(ia), "edge_high": repr(ic), "reference": r})
     return rows

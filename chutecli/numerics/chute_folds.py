@@ -228,3 +228,57 @@ class FunctionalExtremum:
     def linear_values(self, n):
         """Values that are unknowns: index in (y, μ, q) (y of size n)."""
         return {"p": n - 1}
+
+
+def fixed_depth_track(chute: ChuteTwoParameters, x, p, q0, targets, tol=1e-10, max_dq=None, maxiter=8,
+                      jump=0.05):
+    """The state of F(x, p, q) = 0 at fixed p = ln(H/d), carried from (x, q0) to each of ``targets`` (sorted
+    away from q0) by natural continuation in q: a tangent predictor dx/dq = −F_x⁻¹ F_q, then Newton in x.
+
+    Steps are at most ``max_dq`` (default: the whole gap) and halve where Newton fails or moves the state
+    further than ``jump`` (:func:`chutecli.tracing.state_distance`: a step onto another branch) from the
+    predictor.  Where F_x becomes singular (a turning point of H/d at this depth, i.e. a turning-point
+    locus crossing p) the steps collapse and the track ends.  Returns [(q, x, values)] at the targets
+    reached, in order.
+    """
+    from . import banded
+
+    def state_distance(a, b):  # as chutecli.tracing.state_distance (which sits above numerics)
+        return float(max(np.max(np.abs(u - v)) / (1.0 + max(np.max(np.abs(u)), np.max(np.abs(v))))
+                         for u, v in zip(disc.split(a), disc.split(b))))
+
+    x = np.array(x, dtype=float)
+    q = float(q0)
+    out = []
+    for target in targets:
+        target = float(target)
+        while q != target:
+            dq = target - q
+            if max_dq is not None and abs(dq) > max_dq:
+                dq = math.copysign(max_dq, dq)
+            ok = False
+            while abs(dq) > 1e-6 * (max_dq or abs(target - q0) or 1.0):
+                try:
+                    F, ab, _, Fq = chute.jacobian(x, p, q)
+                    guess = x - dq * banded.solve(ab, chute.bandwidth, Fq)
+                    y, qn = guess.copy(), q + dq
+                    fam = chute.family(qn)
+                    for _ in range(maxiter):
+                        F, ab, _ = fam.jacobian(y, p)
+                        if np.max(np.abs(F)) <= tol:
+                            ok = True
+                            break
+                        y = y - banded.solve(ab, chute.bandwidth, F)
+                        if not np.all(np.isfinite(y)):
+                            break
+                except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                    ok = False
+                if ok and state_distance(y, guess) <= jump:
+                    x, q = y, qn
+                    break
+                ok = False
+                dq *= 0.5
+            if not ok:
+                return out
+        out.append((q, x, chute.values(x, p, q)))
+    return out

@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from ..solution import Solution  # noqa: E402
 
@@ -233,20 +234,74 @@ def _runs(frame):
                 start = i
 
 
+def _plain_number(v, _=None):
+    return f"{v:g}"
+
+
+def _shade_carried(ax, shading, xname, shades):
+    """Fill the carried hysteresis intervals: one polygon per band, its lower and upper edges joined from one
+    value to the next where the same branch ends bound the interval (or, where the swept value they are
+    carried from changes, where the intervals' counts are the same in the same order)."""
+    qs = sorted(set(shading[xname]))
+    by_q = {q: g.sort_values("mdot_star_min") for q, g in shading.groupby(xname)}
+    runs, prev, prev_runs = [], None, []
+    for q in qs:
+        g = by_q[q]
+        cur = list(zip(g["mdot_star_min"], g["mdot_star_max"], g["stable_states"],
+                       zip(g["edge_low"], g["edge_high"]), g["reference"]))
+        match = [None] * len(cur)
+        if prev is not None:
+            if cur and prev[0][4] == cur[0][4]:
+                keys = {iv[3]: k for k, iv in enumerate(prev)}
+                match = [keys.get(iv[3]) for iv in cur]
+            elif [iv[2] for iv in cur] == [iv[2] for iv in prev]:
+                match = list(range(len(cur)))
+        here = []
+        for k, (lo, hi, n, _, _) in enumerate(cur):
+            j = match[k]
+            if j is not None and prev[j][2] == n:
+                run = prev_runs[j]
+            else:
+                run = {"n": int(n), "q": [], "lo": [], "hi": []}
+                runs.append(run)
+            run["q"].append(q)
+            run["lo"].append(lo)
+            run["hi"].append(hi)
+            here.append(run)
+        prev, prev_runs = cur, here
+    for run in runs:
+        if len(run["q"]) < 2:
+            continue
+        q = np.array(run["q"])
+        ax.fill(np.concatenate([q, q[::-1]]), np.concatenate([run["lo"], run["hi"][::-1]]),
+                color=shades.get(run["n"], "0.4"), lw=0, zorder=0)
+        width = np.log(np.array(run["hi"]) / np.array(run["lo"]))
+        inner = slice(len(q) // 10, len(q) - len(q) // 10)  # the number inside the band, not on an edge
+        k = inner.start + int(np.argmax(width[inner]))
+        ax.text(q[k], np.sqrt(run["lo"][k] * run["hi"][k]), f"{run['n']}", fontsize=7, va="center",
+                ha="center", color="0.2", zorder=1)
+
+
 def map_figure(result):
     """(parameter, ṁ*) with the hysteresis regions shaded and labelled and the cusps marked, beside
-    (parameter, H/d) with the fold loci.  The regions are those of regions.csv: each swept value's feed
-    intervals shaded over the span from halfway to the previous swept value to halfway to the next."""
+    (parameter, H/d) with the fold loci.  The regions are the feed intervals with 2 or more stable states
+    carried along the loci on a fine grid (MapResult.shading): between two neighbouring values an interval
+    is filled as the quadrilateral joining its ends where the same branch ends bound it at both, so the
+    shading follows the loci; where no value is carried (an event with no sweep beside it) it is left
+    blank.  Without shading (older results) each swept value's intervals are shaded over its span."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
     xname = "theta_deg" if result.parameter == "theta" else "parameter_value"
     xlabel = r"inclination $\theta$ [deg]" if result.parameter == "theta" else result.parameter
+    shades = {2: "0.85", 3: "0.7", 4: "0.55"}
     regions = result.regions
-    if len(regions):
+    shading = getattr(result, "shading", None)
+    if shading is not None and len(shading):
+        _shade_carried(ax1, shading, xname, shades)
+    elif len(regions):
         qs = np.array(sorted(set(regions[xname])))
         mids = 0.5 * (qs[1:] + qs[:-1])
         lo_edge = np.concatenate([[max(result.q_range[0], qs[0] - (mids[0] - qs[0] if len(mids) else 0.1))], mids])
         hi_edge = np.concatenate([mids, [min(result.q_range[1], qs[-1] + (qs[-1] - mids[-1] if len(mids) else 0.1))]])
-        shades = {2: "0.85", 3: "0.7", 4: "0.55"}
         for _, r in regions.iterrows():
             n = int(r["stable_states"])
             if n < 2 or not np.isfinite(r["mdot_star_max"]):
@@ -265,20 +320,37 @@ def map_figure(result):
         ax2.plot(run[xname], run["H_over_d"], color=colour, ls=ls, lw=1.4, label=lab)
     cusps = result.cusps
     if len(cusps):
-        ax1.plot(cusps[xname], cusps["mdot_star"], "k*", ms=9, label="cusp (folds meet)")
-        ax2.plot(cusps[xname], cusps["H_over_d"], "k*", ms=9)
+        single = cusps["meaning"].str.startswith("singular")
+        for sel, mark, lab in ((~single, "k*", "cusp (a fold pair meets and vanishes)"),
+                               (single, "kX", "singular point (curves split or rejoin)")):
+            if sel.any():
+                ax1.plot(cusps[sel][xname], cusps[sel]["mdot_star"], mark, ms=8, label=lab)
+                ax2.plot(cusps[sel][xname], cusps[sel]["H_over_d"], mark, ms=8)
+        # one label per distinct point (a singular point is on several loci)
+        for (q, m, A) in sorted({(round(r[xname], 5), r["mdot_star"], r["H_over_d"]) for _, r in cusps.iterrows()},
+                                key=lambda t: t[0]):
+            text = f"{q:.4g}" + ("°" if result.parameter == "theta" else "")
+            for ax, y in ((ax1, m), (ax2, A)):
+                ax.annotate(text, (q, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
     starts = result.map[result.map["point"] == "start"]
     ax1.plot(starts[xname], starts["mdot_star"], "o", mfc="none", mec="k", ms=4, label="fold of a sweep")
     for ax, name in ((ax1, r"flow rate $\dot m^*$"), (ax2, "depth H/d")):
         ax.set_yscale("log")
+        # plain tick labels: the default's mathtext (10^k) cost a second of the map's plot on first use
+        ax.yaxis.set_major_formatter(FuncFormatter(_plain_number))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
         ax.set_xlabel(xlabel)
         ax.set_ylabel(name)
         ax.set_xlim(*result.q_range)
         ax.grid(True, alpha=0.3, which="both")
     ax1.legend(fontsize=8, loc="upper left", framealpha=0.9)
-    swept = len(set(regions[xname])) if len(regions) else 0
-    ax1.set_title(f"fold loci; shaded: feeds with ≥ 2 stable states (number), by sweeps at {swept} values",
-                  fontsize=9)
+    if shading is not None and len(shading):
+        ax1.set_title("fold loci; shaded: feeds with ≥ 2 stable states (number), carried along the loci",
+                      fontsize=9)
+    else:
+        swept = len(set(regions[xname])) if len(regions) else 0
+        ax1.set_title(f"fold loci; shaded: feeds with ≥ 2 stable states (number), by sweeps at {swept} values",
+                      fontsize=9)
     ax2.set_title("fold loci in depth", fontsize=9)
     fixed = "" if result.parameter == "theta" else f" at θ = {result.theta_deg_fixed:g}°"
     fig.suptitle(f"{result.case.name}: regime map{fixed}, N = {result.grid_points}", fontsize=10)
