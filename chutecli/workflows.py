@@ -1241,6 +1241,10 @@ class MapResult(_FormerNames):
 #: Values of the map's range at which regions.csv counts stable states (by a sweep each; see map).
 MAP_REGIONS = 9
 
+#: Rounds of sweeps at region values the loci cannot carry to, each continuing the folds they find on no
+#: traced locus (a curve none of the starts sees: at smooth 17° the deep fast states' isolas).
+MAP_SEED_ROUNDS = 2
+
 #: Second parameters of `chute map --vary` (θ is the default).
 MAP_PARAMETERS = ("theta", "specularity", "e_w", "Fr", "alpha")
 
@@ -1354,32 +1358,48 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         loci, skipped = [], []
         conts = {name: setup.continuation(name)[1] for name in ("parameter", "flow_rate", "holdup")}
 
-        def continue_from(q):
-            """Continue the folds of the sweep at q that lie on no traced locus."""
-            pending = []
-            for st in sweeps[q][1]:
+        def untraced(folds, q):
+            out = []
+            for st in folds:
                 on = next((L.index for L in loci if rm.lies_on(setup, L, st, conts[st.name])), None)
                 if on is None:
-                    pending.append(st)
+                    out.append(st)
                 else:
                     skipped.append({"kind": st.kind, "at": q, "H_over_d": float(np.exp(st.p)), "on_locus": on})
-            if not pending:
-                return
-            note(Step(f"map {case.name}: continuing {len(pending)} folds from {label(q)}", 0, len(pending)))
-            new = []
-            for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in pending]),
-                                       start=1):
-                new.append((i, L))
-                note(Step(f"map {case.name}: locus of the {pending[i].kind} at {label(q)}: {len(L.points)} points, "
-                          f"{len(L.cusps)} cusps", k, len(pending)))
-            for i, L in sorted(new, key=lambda t: t[0]):
-                on = next((K.index for K in loci if rm.lies_on(setup, K, L.start, conts[L.start.name])), None)
-                if on is not None:
-                    skipped.append({"kind": L.start.kind, "at": q, "H_over_d": float(np.exp(L.start.p)),
-                                    "on_locus": on})
-                    continue
-                L.index = len(loci)
-                loci.append(L)
+            return out
+
+        def continue_from(q, rounds=False):
+            """Continue the folds of the sweep at q that lie on no traced locus.  With ``rounds``, ``jobs`` at a
+            time, folds of different functionals first, the rest checked against the new loci after each round:
+            the folds of a sweep that is not a start are mostly on few new loci (an isola's ṁ* maximum and
+            minimum at one θ are one locus), and each one continued twice was a locus's cost wasted."""
+            pending = untraced(sweeps[q][1], q)
+            while pending:
+                if rounds:
+                    by_name = {}
+                    for st in pending:
+                        by_name.setdefault(st.name, []).append(st)
+                    order = [st for k in range(len(pending)) for group in by_name.values() if k < len(group)
+                             for st in [group[k]]]
+                    batch, pending = order[:jobs], order[jobs:]
+                else:
+                    batch, pending = pending, []
+                note(Step(f"map {case.name}: continuing {len(batch)} folds from {label(q)}", 0, len(batch)))
+                new = []
+                for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in batch]),
+                                           start=1):
+                    new.append((i, L))
+                    note(Step(f"map {case.name}: locus of the {batch[i].kind} at {label(q)}: {len(L.points)} "
+                              f"points, {len(L.cusps)} cusps", k, len(batch)))
+                for i, L in sorted(new, key=lambda t: t[0]):
+                    on = next((K.index for K in loci if rm.lies_on(setup, K, L.start, conts[L.start.name])), None)
+                    if on is not None:
+                        skipped.append({"kind": L.start.kind, "at": q, "H_over_d": float(np.exp(L.start.p)),
+                                        "on_locus": on})
+                        continue
+                    L.index = len(loci)
+                    loci.append(L)
+                pending = untraced(pending, q)
 
         for q in qs:
             sweep_at(q)
@@ -1393,16 +1413,21 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
             return rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
                               rm.map_events(loci, q_range), exact_at=region_qs)
 
-        carry = carrier()
-        more = [q for q in region_qs if q not in sweeps and carry.branches_at(q, exact=True) is None]
-        if more:
+        # New loci bring new events, which may stop a value carried before: again until none is left (the
+        # last round only sweeps).
+        for round_ in range(MAP_SEED_ROUNDS + 1):
+            carry = carrier()
+            more = [q for q in region_qs if q not in sweeps and carry.branches_at(q, exact=True) is None]
+            if not more:
+                break
             note(Step(f"map {case.name}: sweeping {len(more)} values the loci cannot carry to "
                       f"({', '.join(label(q) for q in more)})", 0, len(more)))
             for i, res in ex.map_unordered(rm.initial_sweep, [(setup, q) for q in more]):
                 sweeps[more[i]] = res
-            for q in more:
-                continue_from(q)
-            carry = carrier()
+            if round_ < MAP_SEED_ROUNDS:
+                for q in more:
+                    continue_from(q, rounds=True)
+        carry = carrier()
 
     start_results = {q: sweeps[q][0] for q in sweeps}
     region_list = []

@@ -29,14 +29,17 @@ COLUMN_NOTES = {
         "H_over_d": "depth of the fold state [particle diameters]",
         "m_T_star": "hold-up m_T/(rho_p d)", "mdot_star": "flow rate mdot/(rho_p d (g d)^0.5)",
         "stable_states": "stable states carrying this fold's mdot* at its theta (or parameter value), the fold "
-                         "state included when it ends a stable branch (at an mdot* or m_T* fold: the larger count "
-                         "of the two feed intervals it separates), counted by the ordinary sweep there; filled at "
-                         "every point on a swept value (point = start, sweep, or a range end), empty at the "
-                         "other points of the locus",
+                         "state included when it ends a stable branch (a branch whose end is within 1e-5 "
+                         "relative counts), from the stable branches of the nearest swept value with no event "
+                         "(cusp, singular point, a locus leaving the H/d range or ending) between, their ends "
+                         "carried along the loci (cubic splines in arclength between locus points; Newton on the "
+                         "fold system at a swept or region value) and the H/d range ends along fixed-depth "
+                         "tracks in the parameter; empty at a cusp and where nothing can be carried",
         "s": "arclength along the locus from its starting fold (weighted norm)",
         "point": "start (a fold of a sweep) | sweep (the locus's crossing of a swept value, not a start: one "
-                 "Newton solve of the fold system there) | regular | cusp (an extremum of the second parameter "
-                 "along the locus) | boundary (the locus leaves the parameter or H/d range)",
+                 "Newton solve of the fold system there) | region (its crossing of a region value that was "
+                 "carried, not swept) | regular | cusp (an extremum of the second parameter along the locus) | "
+                 "boundary (the locus leaves the parameter or H/d range)",
     },
     "cusps.csv": {
         "kind_before": "kind of the locus on one side", "kind_after": "on the other",
@@ -44,9 +47,12 @@ COLUMN_NOTES = {
         "meaning": "what ends there",
     },
     "regions.csv": {
-        "theta_deg": "one row per feed interval at each swept value: the --regions grid across the range (ends "
-                     "included), the starting and the check sweeps; at theta <= delta (no steady flow) one row "
-                     "and no sweep",
+        "theta_deg": "one row per feed interval at each value of the --regions grid across the range (ends "
+                     "included) and at each swept value (starts, checks); at a swept value from the sweep's "
+                     "branches, at a region value carried along the loci from the nearest sweep with no event "
+                     "between (map.json regions_carried; fold ends by Newton on the fold system, H/d range "
+                     "ends by a fixed-depth track), swept where it cannot be carried; at theta <= delta (no "
+                     "steady flow) one row and no sweep",
         "mdot_star_min": "feed interval, from", "mdot_star_max": "to (inf: beyond every state of the H/d range)",
         "stable_states": "number of kinematically stable states carrying a feed in the interval",
         "regimes": "regimes of those states: loose, collisional | dense, sheared | block on shear layer | "
@@ -73,6 +79,7 @@ def map_summary(result) -> dict:
         "starting_sweeps": [float(q) for q in result.start_values],
         "regions_at": sorted({float(q) for q in result.regions["parameter_value" if result.parameter != "theta"
                                                                else "theta_deg"]}),
+        "regions_carried": [float(q) for q in getattr(result, "regions_derived", ())],
         "loci": result.loci_summary,
         "folds_on_traced_loci": result.skipped,
         "cusps": result.cusps.to_dict(orient="records"),
