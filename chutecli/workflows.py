@@ -1283,9 +1283,11 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         Number of ordinary sweeps across the range whose folds are compared with the map's (check.csv).
     regions : int
         Number of values spread evenly over the range (both ends included when ≥ 2) at which regions.csv
-        counts the stable states of each feed interval, by an ordinary sweep there on the same executor (the
-        starting and check sweeps count too: a value already swept is not swept again).  At each of them
-        every locus's crossing is added to map.csv (point = sweep) with its stable_states.
+        counts the stable states of each feed interval (the starting and check sweeps count too).  A value is
+        carried along the loci from the nearest sweep with no event between (analysis.regime_map.Carrier), or,
+        where an event is in the way, swept on the same executor, and the folds that sweep finds on no traced
+        locus are continued (up to :data:`MAP_SEED_ROUNDS` rounds).  At each of them every locus's crossing is
+        added to map.csv (point = sweep or region).  stable_states is carried to every locus point.
     grid_points, jobs, progress, scheduler
         As for :func:`sweep`.
     """

@@ -20,15 +20,18 @@ only over part of the range (at smooth 17°, the dense fast states form
 separate curves with their own fold pairs) is not seen at every θ; a fold of
 a later sweep that lies on a locus already traced is not traced again.
 
-Regions: at each value swept (the starting and check sweeps and a grid of
-``regions`` values across the range, all ordinary sweeps on the same
-executor), the feed intervals carried by 0, 1, 2, … stable states
-(kinematic-wave stability, :mod:`chutecli.analysis.branches`) and the regimes
-of those states.  The counts between the ṁ* extrema could be carried from a
-sweep to a nearby value along the ṁ* and m_T* loci, but the intervals also end
-where a curve leaves the H/d range and the regimes change along a branch at
-points that are no fold, neither of which the loci follow: a sweep is the
-exact answer, and at the map's grid it costs about one locus.
+Regions: at each swept value (the starting and check sweeps), the feed
+intervals carried by 0, 1, 2, … stable states (kinematic-wave stability,
+:mod:`chutecli.analysis.branches`) and the regimes of those states.  At any
+other value q they are *carried* (:class:`Carrier`): between two events
+(:func:`map_events`: cusps and singular points, a locus leaving the H/d
+range or ending) the curves keep their topology, so the stable branches of
+the nearest swept value with no event between are still there, each end on
+the same locus (moved along it) or at the same end of the H/d range (moved
+along a fixed-depth track in q, :func:`chutecli.numerics.chute_folds
+.fixed_depth_track`), each branch with its regimes.  A value that cannot be
+carried is swept by the workflow (and the folds that sweep finds on no
+traced locus continued: how curves no starting sweep sees are found).
 """
 
 from __future__ import annotations

@@ -45,7 +45,8 @@ def map_(
                                         "map's (check.csv).")] = 0,
     regions: Annotated[int, typer.Option(
         "--regions", min=0, max=400, help="Values spread over the range (ends included) at which regions.csv "
-                                          "counts the stable states, by an ordinary sweep each.")] = 9,
+                                          "counts the stable states: carried along the loci from the nearest "
+                                          "sweep, swept where an event (cusp, locus end) is in the way.")] = 9,
     set_: SetOpt = None,
     grid_points: GridPointsOpt = None,
     jobs: jobs_opt("Sweeps and loci computed in parallel processes.") = 1,
