@@ -49,8 +49,13 @@ FUNCTIONAL = {"mdot_max": "flow_rate", "mdot_min": "flow_rate", "H_over_d_turn":
               "m_T_turn": "holdup"}
 MAP_DEFAULTS = {"ds": 0.05, "ds_max": 0.3, "max_steps": 400, "event_tol": 1e-10, "target_iterations": 4}
 #: A fold of a sweep lies on a traced locus when the locus's crossing of its θ has the same state to this
-#: (:func:`chutecli.tracing.state_distance`; the sweep locates its folds to ~1e-9).
-SAME_FOLD = 1e-5
+#: (:func:`chutecli.tracing.state_distance`).  The sweep locates an ṁ* extremum by its value, quadratic in
+#: arclength there: its state is off by ~sqrt of that (smooth N = 161, 17°: 1.5e-5 from the fold system's,
+#: with ṁ* equal to 1e-11; 1e-5 made the map trace that locus a second time), while distinct folds at one θ
+#: are 0.78 and more apart.
+SAME_FOLD = 1e-3
+#: … and the same ln(H/d) to this.
+SAME_FOLD_P = 1e-4
 
 
 def fold_kind(name: str, extremum: str) -> str:
@@ -294,7 +299,7 @@ def lies_on(setup: MapSetup, locus: Locus, start: FoldStart, cont=None) -> bool:
         return False
     for pt in locus_at(setup, locus, start.q, cont, near_p=start.p):
         x, p = _state_of(pt, start.name)
-        if abs(p - start.p) < 1e-5 and state_distance(x, start.x) < SAME_FOLD:
+        if abs(p - start.p) < SAME_FOLD_P and state_distance(x, start.x) < SAME_FOLD:
             return True
     return False
 
