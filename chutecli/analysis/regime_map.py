@@ -665,14 +665,15 @@ class Carrier:
         self.max_dq = span / 64.0
 
     # --- where from -------------------------------------------------------
+    def reaches(self, r, q):
+        """Whether swept value r can be carried to q: no event between them (inclusive)."""
+        at = 1e-12 * max(1.0, abs(q))
+        a, b = min(r, q), max(r, q)
+        return not any(a - at <= e <= b + at for e in self.events)
+
     def reference(self, q):
         """The nearest swept value with no event between it and q (inclusive), or None."""
-        at = 1e-12 * max(1.0, abs(q))
-        for r in sorted(self.swept, key=lambda r: (abs(r - q), r)):
-            a, b = min(r, q), max(r, q)
-            if not any(a - at <= e <= b + at for e in self.events):
-                return r
-        return None
+        return next((r for r in sorted(self.swept, key=lambda r: (abs(r - q), r)) if self.reaches(r, q)), None)
 
     def _match(self, r, br: StableBranch, which):
         key = (r, br.index, which)
@@ -765,15 +766,18 @@ class Carrier:
         """[(ṁ* low, ṁ* high, regimes, (identity low, identity high))] of the stable, not negligible branches
         at q, or None when q cannot be derived.  ``exact``: fold ends by Newton on the fold system at q
         (else from the loci's splines)."""
-        key = (float(q), bool(exact))
+        return self.branches_from(self.reference(q), q, exact)
+
+    def branches_from(self, r, q, exact=False):
+        """:meth:`branches_at` carried from the swept value r (None when r is None or cannot reach q)."""
+        if r is None or not self.reaches(r, q):
+            return None
+        key = (float(r), float(q), bool(exact))
         if key not in self._memo:
-            self._memo[key] = self._branches_at(float(q), exact)
+            self._memo[key] = self._branches_from(r, float(q), exact)
         return self._memo[key]
 
-    def _branches_at(self, q, exact):
-        r = self.reference(q)
-        if r is None:
-            return None
+    def _branches_from(self, r, q, exact):
         out = []
         for br in self.swept[r]:
             a = self._end_at(r, br, "low", q, exact)
@@ -803,12 +807,22 @@ def shading_rows(carrier: Carrier, q_range, points=SHADING_POINTS):
     ends."""
     theta = carrier.setup.parameter == "theta"
     qs = sorted(set(np.linspace(q_range[0], q_range[1], points).tolist()) | set(carrier.swept))
-    rows = []
+    rows, last = [], None
     for q in qs:
-        stable = carrier.branches_at(q)
-        if stable is None:
-            continue
         r = carrier.reference(q)
+        refs = [r] if last in (None, r) or not carrier.reaches(last, q) else [last, r]
+        last = r
+        # where the value carried from changes, this value also from the last one: the bands of both
+        # meet here (map.png joins intervals only within one reference)
+        for r in refs:
+            rows += _shading_at(carrier, q, r, theta)
+    return rows
+
+
+def _shading_at(carrier, q, r, theta):
+    rows = []
+    stable = carrier.branches_from(r, q)
+    if stable is not None:
         ends = sorted({(lo, ilo) for lo, _, _, (ilo, _) in stable} | {(hi, ihi) for _, hi, _, (_, ihi) in stable})
         for (a, ia), (c, ic) in zip(ends[:-1], ends[1:]):
             mid = 0.5 * (a + c)

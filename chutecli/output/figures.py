@@ -240,25 +240,21 @@ def _plain_number(v, _=None):
 
 def _shade_carried(ax, shading, xname, shades):
     """Fill the carried hysteresis intervals: one polygon per band, its lower and upper edges joined from one
-    value to the next where the same branch ends bound the interval (or, where the swept value they are
-    carried from changes, where the intervals' counts are the same in the same order)."""
-    qs = sorted(set(shading[xname]))
-    by_q = {q: g.sort_values("mdot_star_min") for q, g in shading.groupby(xname)}
-    runs, prev, prev_runs = [], None, []
-    for q in qs:
-        g = by_q[q]
+    value to the next where the same branch ends, carried from the same swept value, bound the interval
+    (where the value carried from changes, both are carried to the value of the change and the bands meet
+    there)."""
+    groups = []  # (q, reference, rows) in the order of the rows: at a change the old reference first
+    for (q, ref), g in shading.groupby([xname, "reference"], sort=False):
+        groups.append((q, ref, g.sort_values("mdot_star_min")))
+    groups.sort(key=lambda t: t[0])  # stable: keeps the old reference first at a value
+    runs, prev, prev_runs, prev_ref = [], [], [], None
+    for q, ref, g in groups:
         cur = list(zip(g["mdot_star_min"], g["mdot_star_max"], g["stable_states"],
-                       zip(g["edge_low"], g["edge_high"]), g["reference"]))
-        match = [None] * len(cur)
-        if prev is not None:
-            if cur and prev[0][4] == cur[0][4]:
-                keys = {iv[3]: k for k, iv in enumerate(prev)}
-                match = [keys.get(iv[3]) for iv in cur]
-            elif [iv[2] for iv in cur] == [iv[2] for iv in prev]:
-                match = list(range(len(cur)))
+                       zip(g["edge_low"], g["edge_high"])))
+        keys = {iv[3]: k for k, iv in enumerate(prev)} if ref == prev_ref else {}
         here = []
-        for k, (lo, hi, n, _, _) in enumerate(cur):
-            j = match[k]
+        for lo, hi, n, key in cur:
+            j = keys.get(key)
             if j is not None and prev[j][2] == n:
                 run = prev_runs[j]
             else:
@@ -268,7 +264,7 @@ def _shade_carried(ax, shading, xname, shades):
             run["lo"].append(lo)
             run["hi"].append(hi)
             here.append(run)
-        prev, prev_runs = cur, here
+        prev, prev_runs, prev_ref = cur, here, ref
     for run in runs:
         if len(run["q"]) < 2:
             continue
@@ -326,12 +322,18 @@ def map_figure(result):
             if sel.any():
                 ax1.plot(cusps[sel][xname], cusps[sel]["mdot_star"], mark, ms=8, label=lab)
                 ax2.plot(cusps[sel][xname], cusps[sel]["H_over_d"], mark, ms=8)
-        # one label per distinct point (a singular point is on several loci)
+        # one label per distinct point (a singular point is on several loci), none closer than 1 % of the
+        # range to the last one labelled (the points of a cluster are in cusps.csv)
+        span = result.q_range[1] - result.q_range[0]
+        last = -np.inf
         for (q, m, A) in sorted({(round(r[xname], 5), r["mdot_star"], r["H_over_d"]) for _, r in cusps.iterrows()},
                                 key=lambda t: t[0]):
+            if q - last < 0.01 * span:
+                continue
+            last = q
             text = f"{q:.4g}" + ("°" if result.parameter == "theta" else "")
             for ax, y in ((ax1, m), (ax2, A)):
-                ax.annotate(text, (q, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
+                ax.annotate(text, (q, y), xytext=(4, -10), textcoords="offset points", fontsize=7)
     starts = result.map[result.map["point"] == "start"]
     ax1.plot(starts[xname], starts["mdot_star"], "o", mfc="none", mec="k", ms=4, label="fold of a sweep")
     for ax, name in ((ax1, r"flow rate $\dot m^*$"), (ax2, "depth H/d")):
@@ -345,8 +347,8 @@ def map_figure(result):
         ax.grid(True, alpha=0.3, which="both")
     ax1.legend(fontsize=8, loc="upper left", framealpha=0.9)
     if shading is not None and len(shading):
-        ax1.set_title("fold loci; shaded: feeds with ≥ 2 stable states (number), carried along the loci",
-                      fontsize=9)
+        ax1.set_title("fold loci; shaded: feeds with ≥ 2 stable states (number), carried along the loci\n"
+                      "(blank between two events with no sweep between them)", fontsize=9)
     else:
         swept = len(set(regions[xname])) if len(regions) else 0
         ax1.set_title(f"fold loci; shaded: feeds with ≥ 2 stable states (number), by sweeps at {swept} values",
