@@ -1,5 +1,10 @@
-"""What regions.csv's sweeps add to a regime map: the map with ``regions = 0`` (the starting sweeps only)
-and with ``regions = K`` (the default 9), alternating, side by side in one process (issue 17).
+"""What regions.csv adds to a regime map: the map with ``regions = 0`` (the starting sweeps and their loci
+only) and with ``regions = K`` (the default 9), alternating, side by side in one process (issue 17).
+
+Region values are carried along the loci from the nearest sweep where no event is in the way; the others
+are swept and the folds those sweeps find on no traced locus are continued (at smooth 14–18°, N = 161: the
+sweeps at 16.5° and 17°, and the loci of the deep fast states' separate curves, which no start sees).  So
+the difference is the cost of those sweeps and loci, and of carrying (cheap).
 
     python benchmarks/map_regions.py [--theta 14:18] [--grid-points N] [--regions 9] [--jobs 1] [--repeats 1]
                                      [--out benchmarks/results-map-regions.json]
@@ -44,8 +49,9 @@ def main():
             w, c = time.perf_counter(), time.process_time()
             res = regime_map(case, theta_deg=args.theta, grid_points=args.grid_points, jobs=args.jobs, regions=k)
             runs[k].append({"wall_s": time.perf_counter() - w, "cpu_s": time.process_time() - c,
-                            "swept_values": len(set(res.regions["theta_deg"])), "loci": len(res.loci_summary),
-                            "load": os.getloadavg()[0]})
+                            "region_values": len(set(res.regions["theta_deg"])), "swept": len(res.sweeps),
+                            "carried": len(res.regions_derived), "loci": len(res.loci_summary),
+                            "cusps": len(res.cusps), "load": os.getloadavg()[0]})
             print(k, runs[k][-1], flush=True)
     key = "cpu_s" if args.jobs == 1 else "wall_s"
     out = {"case": case.name, "theta": args.theta, "grid_points": res.grid_points, "jobs": args.jobs,

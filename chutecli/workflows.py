@@ -1443,7 +1443,7 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         base = {"theta_deg": th, "parameter": pname, "parameter_value": np.nan if parameter == "theta" else q}
         if q in start_results:
             region_list += rm.region_rows(start_results[q], th, pname, base["parameter_value"], delta)
-        else:
+        elif carry.branches_at(q, exact=True) is not None:  # (always, after the rounds above)
             region_list += rm.interval_rows(base, [b[:3] for b in carry.branches_at(q, exact=True)])
             derived_at.append(q)
     from .output import map_files as mf

@@ -402,22 +402,7 @@ def region_rows(result, theta_deg, parameter="", parameter_value=np.nan, delta_d
         return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0,
                  "regimes": "none (θ ≤ δ: no steady flow)"}]
     stable = [b for b in result.branches if b["stable"] and not b["negligible"]]
-    if not stable:
-        return [{**base, "mdot_star_min": 0.0, "mdot_star_max": np.inf, "stable_states": 0, "regimes": "none"}]
-    edges = sorted({0.0} | {b["mdot_star_min"] for b in stable} | {b["mdot_star_max"] for b in stable})
-    rows = []
-    for a, c in zip(edges[:-1], edges[1:]):
-        mid = 0.5 * (a + c)
-        on = [b for b in stable if b["mdot_star_min"] <= mid <= b["mdot_star_max"]]
-        regimes = "; ".join(dict.fromkeys(r for b in on for r in b["regimes"])) or "none"
-        row = {**base, "mdot_star_min": a, "mdot_star_max": c, "stable_states": len(on), "regimes": regimes}
-        if rows and rows[-1]["stable_states"] == len(on) and rows[-1]["regimes"] == regimes:
-            rows[-1]["mdot_star_max"] = c
-        else:
-            rows.append(row)
-    rows.append({**base, "mdot_star_min": edges[-1], "mdot_star_max": np.inf, "stable_states": 0,
-                 "regimes": "none within the H/d range"})
-    return rows
+    return interval_rows(base, [(b["mdot_star_min"], b["mdot_star_max"], b["regimes"]) for b in stable])
 
 
 #: A sweep's fold and a locus point at the same value are the same fold when their states agree to this
