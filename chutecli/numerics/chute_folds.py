@@ -99,16 +99,10 @@ class ChuteTwoParameters:
         return self.q_step * max(1.0, abs(q))
 
     def jacobian(self, x, p, q):
-        """(F, F_x band, F_p, F_q).
-
-        F_q is a forward difference (error ~1e-5 relative): it enters only the Newton matrix and the
-        tangent's q component away from a cusp, never a converged fold, a crossing at fixed q, or a cusp
-        (where the tangent's q component vanishes exactly when [[G_y, G_μ], [g_y, g_μ]] is singular,
-        whatever F_q is); the central difference cost one residual more per Jacobian.
-        """
+        """(F, F_x band, F_p, F_q)."""
         F, ab, Fp = self.family(q).jacobian(x, p)
         h = self._h(q)
-        Fq = (self.family(q + h).residual(x, p) - F) / h
+        Fq = (self.family(q + h).residual(x, p) - self.family(q - h).residual(x, p)) / (2.0 * h)
         return F, ab, Fp, Fq
 
     def functional(self, name, x, p, q):
@@ -123,16 +117,15 @@ class ChuteTwoParameters:
         points at once) plus the tail's derivative at the top point.  Forming
         it by complex steps of the whole functional, one row per unknown, cost
         O(N²) and dominated the map.  m itself and m_p (a complex step in p)
-        come from :meth:`ChuteFamily.functionals` (one complex step: its real part is m to ~step²); m_q is
-        a forward difference in q (only in the Newton matrix, as F_q in :meth:`jacobian`).
+        come from :meth:`ChuteFamily.functionals`; m_q is a difference in q.
         tests/test_folds.py checks m_x against the row-by-row complex step.
         """
         fam = self.family(q)
-        mc = fam.functionals(x.astype(complex), p + 1j * step)[name]
-        m, m_p = float(np.real(mc)), float(np.imag(mc)) / step
+        m = float(np.real(fam.functionals(x, p)[name]))
+        m_p = float(np.imag(fam.functionals(x.astype(complex), p + 1j * step)[name])) / step
         m_x = self._functional_x(fam, name, x, p, step)
         h = self._h(q)
-        m_q = (self.functional(name, x, p, q + h) - m) / h
+        m_q = (self.functional(name, x, p, q + h) - self.functional(name, x, p, q - h)) / (2.0 * h)
         return m, m_x, m_p, m_q
 
     @staticmethod
