@@ -265,7 +265,9 @@ def _shade_carried(ax, shading, xname, shades):
             run["hi"].append(hi)
             here.append(run)
         prev, prev_runs, prev_ref = cur, here, ref
-    for run in runs:
+    placed = []  # (q, log ṁ*, count) of the numbers written: one per band where runs of it abut
+    qspan = max(shading[xname]) - min(shading[xname]) or 1.0
+    for run in sorted(runs, key=lambda r: -len(r["q"])):
         if len(run["q"]) < 2:
             continue
         q = np.array(run["q"])
@@ -274,8 +276,11 @@ def _shade_carried(ax, shading, xname, shades):
         width = np.log(np.array(run["hi"]) / np.array(run["lo"]))
         inner = slice(len(q) // 10, len(q) - len(q) // 10)  # the number inside the band, not on an edge
         k = inner.start + int(np.argmax(width[inner]))
-        ax.text(q[k], np.sqrt(run["lo"][k] * run["hi"][k]), f"{run['n']}", fontsize=7, va="center",
-                ha="center", color="0.2", zorder=1)
+        y = np.sqrt(run["lo"][k] * run["hi"][k])
+        if any(n == run["n"] and abs(q[k] - a) < 0.1 * qspan and abs(np.log(y) - b) < 1.0 for a, b, n in placed):
+            continue
+        placed.append((q[k], np.log(y), run["n"]))
+        ax.text(q[k], y, f"{run['n']}", fontsize=7, va="center", ha="center", color="0.2", zorder=1)
 
 
 def map_figure(result):
