@@ -34,7 +34,8 @@ COLUMN_NOTES = {
                          "(cusp, singular point, a locus leaving the H/d range or ending) between, their ends "
                          "carried along the loci (cubic splines in arclength between locus points; Newton on the "
                          "fold system at a swept or region value) and the H/d range ends along fixed-depth "
-                         "tracks in the parameter; empty at a cusp and where nothing can be carried",
+                         "tracks in the parameter; empty at a cusp and where an event lies between the point and "
+                         "every swept value",
         "s": "arclength along the locus from its starting fold (weighted norm)",
         "point": "start (a fold of a sweep) | sweep (the locus's crossing of a swept value, not a start: one "
                  "Newton solve of the fold system there) | region (its crossing of a region value that was "
