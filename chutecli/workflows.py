@@ -1196,8 +1196,13 @@ class MapResult(_FormerNames):
     start_values : tuple
         The parameter values of the starting sweeps.
     sweeps : tuple of chutecli.analysis.inclination.InclinationResult
-        The starting (and check) sweeps.
+        The starting (and check) sweeps, and any region value the loci could not carry a sweep to.
     seconds : float
+    shading : DataFrame
+        The feed intervals with 2 or more stable states on a fine grid of the range (analysis.regime_map
+        .shading_rows), carried along the loci: what map.png fills.
+    regions_derived : tuple
+        The region values whose regions.csv rows were carried along the loci from a sweep (not swept).
     """
 
     case: Case
@@ -1215,6 +1220,8 @@ class MapResult(_FormerNames):
     start_values: tuple
     sweeps: tuple
     seconds: float = 0.0
+    shading: Any = None
+    regions_derived: tuple = ()
 
     def to_files(self, folder, plot: bool = True) -> Path:
         """Write exactly the files of ``chute map`` (map.csv, cusps.csv, regions.csv, map.json, map.png and,
@@ -1233,6 +1240,10 @@ class MapResult(_FormerNames):
 
 #: Values of the map's range at which regions.csv counts stable states (by a sweep each; see map).
 MAP_REGIONS = 9
+
+#: Rounds of sweeps at region values the loci cannot carry to, each continuing the folds they find on no
+#: traced locus (a curve none of the starts sees: at smooth 17° the deep fast states' isolas).
+MAP_SEED_ROUNDS = 2
 
 #: Second parameters of `chute map --vary` (θ is the default).
 MAP_PARAMETERS = ("theta", "specularity", "e_w", "Fr", "alpha")
@@ -1272,9 +1283,11 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         Number of ordinary sweeps across the range whose folds are compared with the map's (check.csv).
     regions : int
         Number of values spread evenly over the range (both ends included when ≥ 2) at which regions.csv
-        counts the stable states of each feed interval, by an ordinary sweep there on the same executor (the
-        starting and check sweeps count too: a value already swept is not swept again).  At each of them
-        every locus's crossing is added to map.csv (point = sweep) with its stable_states.
+        counts the stable states of each feed interval (the starting and check sweeps count too).  A value is
+        carried along the loci from the nearest sweep with no event between (analysis.regime_map.Carrier), or,
+        where an event is in the way, swept on the same executor, and the folds that sweep finds on no traced
+        locus are continued (up to :data:`MAP_SEED_ROUNDS` rounds).  At each of them every locus's crossing is
+        added to map.csv (point = sweep or region).  stable_states is carried to every locus point.
     grid_points, jobs, progress, scheduler
         As for :func:`sweep`.
     """
@@ -1330,7 +1343,6 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
     with executor(jobs, _scheduler("map", scheduler, case)) as ex:
         sweeps = {}
         todo = qs + [q for q in checks if q not in qs]
-        todo += [q for q in region_qs if q not in todo]
         note(Step(f"map {case.name}: sweeping {len(todo)} values ({', '.join(label(q) for q in todo)})", 0,
                   len(todo)))
         # The sweeps are all submitted at once; the loci of the first start are submitted as soon as its sweep
@@ -1347,50 +1359,109 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
 
         loci, skipped = [], []
         conts = {name: setup.continuation(name)[1] for name in ("parameter", "flow_rate", "holdup")}
-        for q in qs:
-            sweep_at(q)
-            pending = []
-            for st in sweeps[q][1]:
+
+        def untraced(folds, q):
+            out = []
+            for st in folds:
                 on = next((L.index for L in loci if rm.lies_on(setup, L, st, conts[st.name])), None)
                 if on is None:
-                    pending.append(st)
+                    out.append(st)
                 else:
                     skipped.append({"kind": st.kind, "at": q, "H_over_d": float(np.exp(st.p)), "on_locus": on})
-            if not pending:
-                continue
-            note(Step(f"map {case.name}: continuing {len(pending)} folds from {label(q)}", 0, len(pending)))
-            new = []
-            for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in pending]),
-                                       start=1):
-                new.append((i, L))
-                note(Step(f"map {case.name}: locus of the {pending[i].kind} at {label(q)}: {len(L.points)} points, "
-                          f"{len(L.cusps)} cusps", k, len(pending)))
-            for i, L in sorted(new, key=lambda t: t[0]):
-                on = next((K.index for K in loci if rm.lies_on(setup, K, L.start, conts[L.start.name])), None)
-                if on is not None:
-                    skipped.append({"kind": L.start.kind, "at": q, "H_over_d": float(np.exp(L.start.p)),
-                                    "on_locus": on})
-                    continue
-                L.index = len(loci)
-                loci.append(L)
+            return out
+
+        def continue_from(q, rounds=False):
+            """Continue the folds of the sweep at q that lie on no traced locus.  With ``rounds``, ``jobs`` at a
+            time, folds of different functionals first, the rest checked against the new loci after each round:
+            the folds of a sweep that is not a start are mostly on few new loci (an isola's ṁ* maximum and
+            minimum at one θ are one locus), and each one continued twice was a locus's cost wasted."""
+            pending = untraced(sweeps[q][1], q)
+            while pending:
+                if rounds:
+                    by_name = {}
+                    for st in pending:
+                        by_name.setdefault(st.name, []).append(st)
+                    order = [st for k in range(len(pending)) for group in by_name.values() if k < len(group)
+                             for st in [group[k]]]
+                    batch, pending = order[:jobs], order[jobs:]
+                else:
+                    batch, pending = pending, []
+                note(Step(f"map {case.name}: continuing {len(batch)} folds from {label(q)}", 0, len(batch)))
+                new = []
+                for k, (i, L) in enumerate(ex.map_unordered(rm.continue_locus, [(setup, st, 0) for st in batch]),
+                                           start=1):
+                    new.append((i, L))
+                    note(Step(f"map {case.name}: locus of the {batch[i].kind} at {label(q)}: {len(L.points)} "
+                              f"points, {len(L.cusps)} cusps", k, len(batch)))
+                for i, L in sorted(new, key=lambda t: t[0]):
+                    on = next((K.index for K in loci if rm.lies_on(setup, K, L.start, conts[L.start.name])), None)
+                    if on is not None:
+                        skipped.append({"kind": L.start.kind, "at": q, "H_over_d": float(np.exp(L.start.p)),
+                                        "on_locus": on})
+                        continue
+                    L.index = len(loci)
+                    loci.append(L)
+                pending = untraced(pending, q)
+
+        for q in qs:
+            sweep_at(q)
+            continue_from(q)
         for q in todo:
             sweep_at(q)
+
+        # Regions at the --regions values: carried from the nearest swept value along the loci where no event
+        # lies between (rm.Carrier); a value that cannot be carried is swept (and its untraced folds continued).
+        def carrier():
+            return rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
+                              rm.map_events(loci, q_range), exact_at=region_qs)
+
+        # New loci bring new events, which may stop a value carried before: again until none is left (the
+        # last round only sweeps).
+        for round_ in range(MAP_SEED_ROUNDS + 1):
+            carry = carrier()
+            more = [q for q in region_qs if q not in sweeps and carry.branches_at(q, exact=True) is None]
+            if not more:
+                break
+            note(Step(f"map {case.name}: sweeping {len(more)} values the loci cannot carry to "
+                      f"({', '.join(label(q) for q in more)})", 0, len(more)))
+            for i, res in ex.map_unordered(rm.initial_sweep, [(setup, q) for q in more]):
+                sweeps[more[i]] = res
+            if round_ < MAP_SEED_ROUNDS:
+                for q in more:
+                    continue_from(q, rounds=True)
+        carry = carrier()
 
     start_results = {q: sweeps[q][0] for q in sweeps}
     region_list = []
     pname = "" if parameter == "theta" else parameter
+    xname = "theta_deg" if parameter == "theta" else "parameter_value"
     for q in sorted(below):
         region_list += rm.region_rows(None, q, pname, np.nan, delta)
-    for q in sorted(start_results):
+    derived_at = []
+    for q in sorted(set(start_results) | set(region_qs)):
         th = q if parameter == "theta" else fixed
-        region_list += rm.region_rows(start_results[q], th, pname, np.nan if parameter == "theta" else q, delta)
+        base = {"theta_deg": th, "parameter": pname, "parameter_value": np.nan if parameter == "theta" else q}
+        if q in start_results:
+            region_list += rm.region_rows(start_results[q], th, pname, base["parameter_value"], delta)
+        elif carry.branches_at(q, exact=True) is not None:  # (always, after the rounds above)
+            region_list += rm.interval_rows(base, [b[:3] for b in carry.branches_at(q, exact=True)])
+            derived_at.append(q)
     from .output import map_files as mf
 
     regions_frame = _frame(region_list, mf.REGION_COLUMNS)
-    # every locus's crossing of every swept value is a map point whose stable states the sweep there counts
+    # every locus's crossing of every swept or region value is a map point (one Newton solve of the fold system)
     swept = sorted(set(start_results) - set(qs))
-    rows = [r for L in loci for r in rm.locus_rows(setup, L, rm.crossings(setup, L, swept, conts[L.start.name]))]
-    _count_stable_states(rows, regions_frame, parameter)
+    rows = []
+    for L in loci:
+        extra = rm.crossings(setup, L, swept, conts[L.start.name])
+        extra += rm.crossings(setup, L, derived_at, conts[L.start.name], point="region")
+        rows += rm.locus_rows(setup, L, extra)
+    for r in rows:  # stable_states at every point whose value the loci carry a sweep's branches to
+        q = r[xname]
+        stable = carry.branches_at(q, exact=q in derived_at or q in start_results) if r["point"] != "cusp" else None
+        if stable is not None:
+            r["stable_states"] = rm.count_carrying(stable, r["mdot_star"])
+    shading = _frame(rm.shading_rows(carry, q_range), rm.SHADING_COLUMNS)
     cusp_rows = rm.classify_cusps([r for L in loci for r in rm.cusp_rows(setup, L)])
     check_rows = []
     for q in checks:
@@ -1405,31 +1476,6 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
                      grid_points=n, map=_frame(rows, mf.MAP_COLUMNS), cusps=_frame(cusp_rows, mf.CUSP_COLUMNS),
                      regions=regions_frame, check=_frame(check_rows, mf.CHECK_COLUMNS), loci_summary=summary,
                      skipped=skipped, start_values=tuple(qs), sweeps=tuple(sweeps[q][0] for q in sorted(sweeps)),
-                     seconds=time.perf_counter() - t0)
+                     seconds=time.perf_counter() - t0, shading=shading, regions_derived=tuple(derived_at))
 
 
-#: A fold's ṁ* and an end of the sweep's feed intervals within this relative distance are the same point: the
-#: sweep locates an m_T* extremum to 1e-9 in arclength, which puts its ṁ* (linear in arclength there) ~1e-6 off.
-SAME_EDGE = 1e-5
-
-
-def _count_stable_states(rows, regions, parameter):
-    """stable_states of the map rows at a swept value (a start, a locus's crossing of a sweep, a range end):
-    the number of stable states the sweep there finds carrying the fold's ṁ*, the fold state included when it
-    ends a stable branch — at an ṁ* or m_T* fold (an end of the sweep's feed intervals, within
-    :data:`SAME_EDGE`) the larger of the counts of the two intervals it separates.  Elsewhere it stays
-    empty."""
-    xname = "theta_deg" if parameter == "theta" else "parameter_value"
-    for r in rows:
-        here = regions[np.isclose(regions[xname], r[xname], rtol=0, atol=1e-12)]
-        if not len(here):
-            continue
-        f = r["mdot_star"]
-        edges = here["mdot_star_min"].to_numpy()
-        j = int(np.argmin(np.abs(edges - f)))
-        if abs(edges[j] - f) <= SAME_EDGE * abs(f):
-            counts = here["stable_states"].iloc[max(j - 1, 0):j + 1]
-        else:
-            counts = here[(here["mdot_star_min"] <= f) & (f < here["mdot_star_max"])]["stable_states"]
-        if len(counts):
-            r["stable_states"] = int(counts.max())
