@@ -864,7 +864,7 @@ class FitResult(_FormerNames):
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, H_over_d_range=None,
         jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
-        warm: bool = False, derivatives: str = "branch", *, hd_range=None) -> FitResult:
+        warm: bool = True, derivatives: str = "branch", *, hd_range=None) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -885,8 +885,11 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     profile : bool
         Also compute profile-likelihood 95 % intervals (χ² re-minimised along each parameter).
     warm : bool
-        Evaluate parameter sets near a traced one from its states (analysis/local_curves.py) instead
-        of tracing again (the ``distance`` residual only; opt-in: not yet measured faster).
+        Evaluate parameter sets within ``local_curves.RADIUS`` of a traced one from its states
+        (analysis/local_curves.py: each point's nearest stable branches corrected at the new
+        parameters) instead of tracing again; where that cannot vouch for the answer (the branch
+        structure changed near a point, ...) the set is traced in full (``evaluation_counts``
+        counts both).  The ``distance`` residual only; the answer is always from a full trace.
     derivatives : {"branch", "differences"}
         How the local runs get ∂r/∂u: ``branch`` (default), the derivative of each point's distance
         along its nearest stable branch, computed with every full trace (no extra parameter sets;

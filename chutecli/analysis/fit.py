@@ -20,11 +20,12 @@ reference (the finite-difference perturbations, small steps, the profiles) is
 evaluated from the reference's states near the data points, continued to the
 new parameters by Newton's method, with the folds located again; where that
 cannot vouch for the answer (see that module) it is traced in full.  The
-answer's χ² and fit-points.csv always come from a full trace.  ``warm=False``
-(the default) traces every set in full: in the one side-by-side measurement so far
-(benchmarks/fit_warm.py, a loaded machine) the warm fit gave the same answer but took
-longer (596 s against 366 s; 28 full traces and 55 local evaluations, 13 of which fell
-back, against 88 full traces), so warm starts stay opt-in until they are measured faster.
+answer's χ² and fit-points.csv always come from a full trace.  ``warm=True`` is the
+default: on the bundled data it turns the answer's central-difference Jacobian, the local
+runs' last steps and parts of the profiles into local evaluations (41 full traces and 33
+local evaluations instead of 54 full traces, 11 local attempts falling back, all because the
+branch structure changed near a point; the same answer to the digits printed); the counts
+are in ``evaluation_counts``.
 
 *Search.*  The misfit has jumps where branches appear, vanish or swap as v
 changes, so a local method alone can stall on the wrong side of one.
@@ -247,12 +248,12 @@ def _sens_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths,
                                        seed_depths, trace_options, delta, keep_branches)
 
 
-def _local_task(case, frame, ref, overrides, grid_points):
-    """Residuals near a reference, or None where the local evaluation cannot vouch for them."""
+def _local_task(case, frame, ref, overrides, grid_points, rows=None):
+    """Residuals near a reference, or the reason (a str) why the local evaluation cannot vouch for them."""
     try:
-        return lc.local_residuals(case, frame, ref, overrides, grid_points)
-    except lc.LocalFailure:
-        return None
+        return lc.local_residuals(case, frame, ref, overrides, grid_points, rows)
+    except lc.LocalFailure as exc:
+        return str(exc)
 
 
 @dataclass
@@ -294,7 +295,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch"):
+                 ftol=1e-6, scheduler=None, warm=True, derivatives="branch"):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
@@ -318,7 +319,8 @@ class Fitter:
         self.warm = bool(warm) and residual == "distance"
         self.refs: list = []  # local_curves.Reference, index = its id
         self.rcache: dict = {}  # key -> (residuals, nearest-branch identities, how: "full" | "local")
-        self.counts = {"full": 0, "local": 0, "local_failed": 0, "jacobian_branch": 0, "jacobian_differences": 0}
+        self.counts = {"full": 0, "local": 0, "local_failed": 0, "jacobian_branch": 0, "jacobian_differences": 0,
+                       "local_failed_because": {}}
         self.sens: dict = {}  # key -> ∂r/∂u along the nearest branches (NaN rows: differenced)
 
     # --- process pool --------------------------------------------------------
@@ -387,17 +389,32 @@ class Fitter:
                 near = min(range(len(self.refs)), key=lambda j: lc.reference_distance(self.refs[j], u))
                 if lc.reference_distance(self.refs[near], u) <= lc.RADIUS:
                     local.append((k, near))
-                    args.append((self.case, self.frame, self.refs[near], overrides_for(self.params, k), self.n))
+                    # one task per inclination (the workers share a set's work), each with its curves only
+                    for th in self.thetas:
+                        args.append((self.case, self.frame, lc.reference_at(self.refs[near], th),
+                                     overrides_for(self.params, k), self.n, self._rows[th]))
                 else:
                     full.append(k)
-            for (k, j), res in zip(local, self._map(_local_task, args)):
-                if res is None:
+            got = self._map(_local_task, args)
+            nt = len(self.thetas)
+            for n, (k, j) in enumerate(local):
+                res = got[n * nt:(n + 1) * nt]
+                failed = [x for x in res if isinstance(x, str)]
+                if failed:
                     self.counts["local_failed"] += 1
+                    why = self.counts["local_failed_because"]
+                    for x in failed:
+                        why[x] = why.get(x, 0) + 1
                     full.append(k)
                 else:
                     self.counts["local"] += 1
-                    r, ids = res
-                    self.rcache[k] = (r, [(j, *t) for t in ids], "local")
+                    r = np.empty(len(self.frame))
+                    ids = [None] * len(self.frame)
+                    for th, (rt, it) in zip(self.thetas, res):
+                        r[self._rows[th]] = rt
+                        for i, t in zip(self._rows[th], it):
+                            ids[i] = (j, *t)
+                    self.rcache[k] = (r, ids, "local")
         else:
             full = todo
         if full:
@@ -778,7 +795,7 @@ class Fitter:
                        f"{CHI2_95_1:g} x {scale:.4g}; ci95 is the profile interval",
             metrics_start=m_start, metrics_best=m_best, p_value=p_value, warnings=warnings, gauss_newton_gain=gain,
             straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
-            evaluation_counts=dict(self.counts), jacobian_branch_vs_differences=branch_check)
+            evaluation_counts={**self.counts, "local_failed_because": dict(self.counts["local_failed_because"])}, jacobian_branch_vs_differences=branch_check)
         return est
 
     def _profile_guess(self, k, u_best, t, cov_u):

@@ -7,40 +7,48 @@ the whole H/d range) costs ~200 continuation steps per inclination; the
 residual of a data point needs only the stable branches *near* that point.
 
 *Reference.*  At some parameter set v_R every inclination is traced in full
-(:func:`reference_at`).  For each data point i and each stable branch b whose
-scaled distance is within :data:`CANDIDATE_MARGIN` of the nearest one, the
-traced nodes around the nearest point of b are kept — :data:`WINDOW` nodes
-either side, extended so that every fold (extremum of m_T* or ṁ*, where a
-branch ends) inside the piece has two nodes beyond it.
+(:func:`build_reference`).  Every traced curve's nodes are kept, and for each data
+point i and each stable branch b whose scaled distance is within
+:data:`CANDIDATE_MARGIN` of the nearest one (its *candidates*), the traced segment
+holding the nearest point of b (the *anchor*).
 
-*Local evaluation* at v near v_R (:func:`local_residuals`): every kept node
-(x_k, p_k) with unit tangent t_k is corrected by Newton's method on
-F(x, p; v) = 0, ⟨t_k, (x − x_k, p − p_k)⟩_w = 0 — the corrector of the
-continuation (:meth:`Continuation.correct`) with a zero step — from the
-previous evaluation's state at that node; nodes at the H/d range boundary
-are corrected at fixed p.  Each fold of the piece is located again with the
-continuation's event locator (the same Illinois secant on dg/ds the tracer
-uses), the piece is cut there into branches as
-:func:`chutecli.analysis.branches.split_curve` does, and the distance is
-:meth:`BranchCurve.nearest` on the corrected nodes — the same interpolant
-as :mod:`chutecli.analysis.compare`, on nodes at the reference's arclengths.
+*Local evaluation* at v near v_R (:func:`local_residuals`): per point and
+candidate, a *window* of the curve's nodes around the anchor, two nodes to start
+with, is corrected by Newton's method on F(x, p; v) = 0,
+⟨t_k, (x − x_k, p − p_k)⟩_w = 0 — the corrector of the continuation
+(:meth:`Continuation.correct`) with a zero step — from the previous evaluation's
+state at that node (nodes at the H/d range boundary at fixed p).  The window is
+cut into branches where the corrected curve has its extrema of m_T* and ṁ* now
+(every sign change of a slope between consecutive corrected nodes, located by
+the tracer's event locator, as a full trace finds them between its nodes), and
+it grows one node at a time while the nearest point of one of its stable
+branches lies within a node of a cut end (the curve goes on beyond it: near a
+fold a branch slides along itself by many nodes for a small change of v).  The
+distance is :meth:`BranchCurve.nearest` on the corrected nodes — the same
+interpolant as :mod:`chutecli.analysis.compare`, on nodes at the reference's
+arclengths.  A node whose hyperplane misses the new curve (a fold receded past
+it) is a hole bridged by its neighbours, at most :data:`MAX_HOLE` in a row.
 
-*When it is not used* (:class:`LocalFailure`, the caller traces in full and
-the new trace becomes a reference): a corrector failure; a slope of m_T* or
-ṁ* along the piece that changed sign other than at the reference's folds
-(the branch structure changed near a data point); a nearest point within two
-nodes of a cut end of a piece (the piece is too short to be sure of it); a
-nearest distance that came within :data:`CANDIDATE_MARGIN` / 2 of the
-margin (a branch left out of the candidates could now be nearest); the
-``mdot`` residual, which needs the branches at the measured hold-up.  Branches
-that appear from nothing (a new isola away from every kept piece) cannot be
-seen locally; the caller limits the distance from the reference
-(:data:`RADIUS` in the unit box) so such a change can only be one that
-appears within that distance.
+*When it is not used* (:class:`LocalFailure`, the caller traces in full and the
+new trace becomes a reference): the branch structure changed near a point (a
+stable branch of a window holds more than one node of another reference branch,
+has the other stability, or two stable branches hold one's nodes: a fold
+appeared, vanished, or moved by more than a node; nodes between the windows may
+then hold a stable branch no window sees); more than :data:`MAX_HOLE` holes in a
+row; a window that would grow beyond :data:`MAX_WINDOW` nodes; a nearest distance
+so much larger than at the reference that a branch left out of the candidates
+could now be nearer (it is assumed to move at most :data:`SHIFT_FACTOR` times the
+largest change of a candidate's distance at that inclination); the ``mdot``
+residual, which needs the branches at the measured hold-up.  Curves that appear
+from nothing (a new isola away from every traced one) cannot be seen locally;
+the caller limits the distance from the reference (:data:`RADIUS` in the unit
+box, about one standard error of φ′ on the bundled data: beyond it the folds near
+the bundled data's lowest points move by more than a node and the evaluation
+gives way to a full trace anyway).
 
 The residuals agree with those of a full trace at v to the accuracy of the
-interpolant of the traced curve (different nodes): ~1e-4 in units of the
-error bars on the bundled data (tests/test_fit.py).
+interpolant of the traced curve (different nodes): ~2e-3 of an error bar at
+Δu = 1e-3 to 1e-2 on the bundled data (tests/test_fit.py).
 
 *Derivatives along the branch* (:func:`branch_sensitivities`, what the fit's
 local runs use by default): with a full trace, the derivative of each
@@ -55,20 +63,24 @@ branch, never a difference across a switch of branch.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 
 from .compare import REFINE, RESIDUAL_CAP, BranchCurve, compare_points, nearest_on_polyline
 
-#: Nodes kept either side of a data point's nearest segment.
-WINDOW = 3
-#: Branches within this (scaled distance) of a point's nearest one are candidates.
-CANDIDATE_MARGIN = 4.0
+#: Stable branches within this (scaled distance) of a point's nearest one are its candidates.
+CANDIDATE_MARGIN = 20.0
 #: A local evaluation is tried only within this distance (max norm, unit box) of its reference.
-RADIUS = 0.04
+RADIUS = 0.01
 SPLITS = ("flow_rate", "holdup")
-#: Nodes kept beyond each fold in a piece: a fold may move past the nodes next to it.
-FOLD_EXTRA = 4
+#: Neighbouring nodes whose correction may fail (holes, bridged by the nodes either side).
+MAX_HOLE = 2
+#: A window around a point's nearest segment grows one node at a time up to this many nodes.
+MAX_WINDOW = 40
+#: A branch left out of a point's candidates is assumed to move at most this many times the largest
+#: change of a candidate's distance at that inclination (see :func:`local_residuals`).
+SHIFT_FACTOR = 2.0
 
 
 class LocalFailure(Exception):
@@ -76,17 +88,15 @@ class LocalFailure(Exception):
 
 
 @dataclass
-class Piece:
-    """A contiguous run of traced nodes of one curve (reference values)."""
+class CurveNodes:
+    """One traced curve's nodes (reference values) and, per node, its reference branch."""
 
     theta_deg: float
     curve: int
-    nodes: list  # continuation Points (reference), in arclength order
-    branch_ids: list  # per node: reference branch index (an event node: the branch it ends)
-    events: list  # indices into nodes of interior fold nodes (event:flow_rate / event:holdup), with name
-    branch_info: dict  # reference branch index -> (stable, sign_q, sign_m)
-    last_x: list = field(default_factory=list)  # warm start per node
-    true_ends: tuple = (False, False)  # does the piece end where its curve ends (not cut)?
+    nodes: list  # continuation Points in arclength order (a located fold once, between its branches)
+    branch_ids: list  # per node: reference branch index (a fold node: the branch it ends)
+    branch_info: dict  # reference branch index -> stable
+    last_x: dict = field(default_factory=dict)  # node index -> the last corrected state (warm start)
 
 
 @dataclass
@@ -95,9 +105,17 @@ class Reference:
 
     values: tuple
     unit: np.ndarray
-    pieces: dict  # θ -> [Piece]
+    curves: dict  # (θ, curve) -> CurveNodes
     candidates: dict  # point row -> [(θ, reference branch index)]
+    anchors: dict  # point row -> [(θ, curve, reference branch, node index of the nearest segment, distance)]
     nearest: np.ndarray  # per point: reference nearest distance
+
+
+def reference_at(ref: Reference, theta_deg):
+    """``ref`` with only the curves of inclination ``theta_deg`` (less to send to a worker)."""
+    th = float(theta_deg)
+    return Reference(ref.values, ref.unit, {key: c for key, c in ref.curves.items() if key[0] == th},
+                     ref.candidates, ref.anchors, ref.nearest)
 
 
 def lite_result(trace):
@@ -165,89 +183,50 @@ def build_reference(values, unit, frame, by_theta):
     nearest = rows["scaled_distance"].to_numpy(float)
     if not np.all(np.isfinite(nearest)):
         raise LocalFailure("a point without a stable branch")
-    wanted: dict = {}  # (θ, curve) -> set of node indices in the curve
-    candidates = {}
-    curves_of = {}
+    curves, spans = {}, {}
     for th, (res, branches) in by_theta.items():
         # each branch's nodes as they sit in its curve: branches of one curve share their end nodes
         per_curve: dict = {}
         for b in branches:
-            per_curve.setdefault(b.curve, [])
-            nodes = per_curve[b.curve]
-            start = len(nodes) - 1 if nodes else 0
+            nodes = per_curve.setdefault(b.curve, [])
             if nodes and nodes[-1] is b.points[0]:
+                start = len(nodes) - 1
                 nodes.extend(b.points[1:])
             else:
                 start = len(nodes)
                 nodes.extend(b.points)
-            b._span = (start, len(nodes) - 1)
-        curves_of[th] = (per_curve, branches)
+            spans[(th, b.index)] = (b.curve, start, len(nodes) - 1)
+        for k, nodes in per_curve.items():
+            owner = [None] * len(nodes)
+            for b in branches:
+                if b.curve == k:
+                    _, a, z = spans[(th, b.index)]
+                    for j in range(a, z + 1):
+                        if owner[j] is None:
+                            owner[j] = b.index  # an end node shared by two branches: the first
+            info = {b.index: bool(b.stable) for b in branches if b.curve == k}
+            curves[(th, k)] = CurveNodes(th, k, nodes, owner, info)
+    candidates, anchors = {}, {}
+    bcs_of = {th: {c.branch: c for c in branch_curves(res)} for th, (res, _) in by_theta.items()}
     for i, rec in enumerate(frame.to_dict("records")):
         th = float(rec["theta_deg"])
-        res, branches = by_theta[th]
-        bcs = {c.branch: c for c in branch_curves(res)}
+        _, branches = by_theta[th]
         m0, q0, sm, sq = (float(rec[k]) for k in ("m_T_star", "mdot_star", "m_T_star_err", "mdot_star_err"))
-        candidates[i] = []
+        candidates[i], anchors[i] = [], []
         for b in branches:
             if not b.stable or b.negligible:
                 continue
-            c = bcs[b.index]
+            c = bcs_of[th][b.index]
             if not c.usable:
                 continue
             d = c.nearest(m0, q0, sm, sq)[0]
             if d > nearest[i] + CANDIDATE_MARGIN or d > RESIDUAL_CAP:
                 continue
-            seg = _nearest_segment(c, m0, q0, sm, sq)
-            a, z = b._span
-            lo, hi = max(a, a + seg - WINDOW), min(z, a + seg + 1 + WINDOW)
-            wanted.setdefault((th, b.curve), set()).update(range(lo, hi + 1))
+            k, a, z = spans[(th, b.index)]
+            j = a + _nearest_segment(c, m0, q0, sm, sq)
             candidates[i].append((th, b.index))
-    pieces = {th: [] for th in by_theta}
-    for (th, k), idx in sorted(wanted.items()):
-        per_curve, branches = curves_of[th]
-        nodes = per_curve[k]
-        owner = {}
-        for b in branches:
-            if b.curve == k:
-                a, z = b._span
-                for j in range(a, z + 1):
-                    owner.setdefault(j, b.index)  # an end node shared by two branches: the first
-        events = {j for j, pt in enumerate(nodes) if pt.kind in {f"event:{n}" for n in SPLITS} and 0 < j < len(nodes) - 1}
-        idx = set(idx)
-        # two nodes beyond every fold inside a piece, so that it can be located again
-        changed = True
-        while changed:
-            changed = False
-            for j in sorted(events):
-                if j in idx or j - 1 in idx or j + 1 in idx:
-                    for jj in range(max(0, j - FOLD_EXTRA), min(len(nodes) - 1, j + FOLD_EXTRA) + 1):
-                        if jj not in idx:
-                            idx.add(jj)
-                            changed = True
-        runs, run = [], []
-        for j in sorted(idx):
-            if run and j != run[-1] + 1:
-                runs.append(run)
-                run = []
-            run.append(j)
-        if run:
-            runs.append(run)
-        info = {b.index: (b.stable, _sign(b.points, "flow_rate"), _sign(b.points, "holdup"))
-                for b in branches if b.curve == k}
-        for run in runs:
-            sub = [nodes[j] for j in run]
-            ev = [(n, nodes[j].kind.split(":", 1)[1]) for n, j in enumerate(run) if j in events]
-            ends = (run[0] == 0, run[-1] == len(nodes) - 1)
-            piece = Piece(th, k, sub, [owner[j] for j in run], ev, info)
-            piece.true_ends = ends
-            piece.last_x = [pt.x for pt in sub]
-            pieces[th].append(piece)
-    return Reference(tuple(values), np.asarray(unit, float), pieces, candidates, nearest)
-
-
-def _sign(points, name):
-    s = np.array([pt.slopes[name] for pt in points])
-    return float(np.sign(s[np.argmax(np.abs(s))]))
+            anchors[i].append((th, k, b.index, min(j, z - 1), float(d)))
+    return Reference(tuple(values), np.asarray(unit, float), curves, candidates, anchors, nearest)
 
 
 # ---------------------------------------------------------------------------
@@ -313,23 +292,6 @@ def _moved_fold(cont, lefts, fold, rights):
     return None
 
 
-def _correct_piece(cont, piece: Piece):
-    """The piece's nodes corrected at the new parameters (continuation Points with new tangents)."""
-    out = []
-    for pt, x_guess in zip(piece.nodes, piece.last_x):
-        boundary = pt.kind == "boundary"
-        # a range end stays at its depth; any other node on the hyperplane through it normal to its tangent
-        tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
-        w = cont._w(pt.x, pt.p)
-        res = _correct_on_plane(cont, pt, x_guess, tx, tp, w)
-        if res is None and x_guess is not pt.x:
-            res = _correct_on_plane(cont, pt, pt.x, tx, tp, w)
-        if res is None:
-            raise LocalFailure("corrector failed")
-        out.append(_point_from_correction(cont, pt, res, boundary, w))
-    return out
-
-
 def _correct_on_plane(cont, pt, guess, tx, tp, w):
     """Newton on F(x, p) = 0, ⟨(tx, tp), (x − x_ref, p − p_ref)⟩_w = 0 from (guess, p_ref)."""
     from ..numerics.continuation import _Bordered
@@ -357,94 +319,208 @@ def _correct_on_plane(cont, pt, guess, tx, tp, w):
     return None
 
 
-def _branches_of_piece(cont, piece: Piece, new):
-    """[(reference branch index, stable, [Points])]: the corrected piece cut at its re-located folds.
+class _Window:
+    """The corrected nodes of one reference curve at new parameters, corrected on demand, and the
+    branches of any contiguous run of them (:meth:`branches`)."""
 
-    A fold can move past the nodes next to it (the tracer put them close to it): its slope's one
-    sign change among the two nodes either side of the reference fold node is where it is now.
+    def __init__(self, cont, cn: CurveNodes):
+        self.cont, self.cn = cont, cn
+        self.points: dict = {}  # node index -> corrected Point
+        self.events: dict = {}  # node index j -> folds located between nodes j and j + 1
+        self._branches: dict = {}  # (lo, hi) -> what branches(lo, hi) returns
+
+    def point(self, j):
+        if j not in self.points:
+            pt = self.cn.nodes[j]
+            boundary = pt.kind == "boundary"
+            # a range end stays at its depth; any other node on the hyperplane through it normal to its tangent
+            tx, tp = (np.zeros_like(pt.x), 1.0) if boundary else (pt.tangent_x, pt.tangent_p)
+            w = self.cont._w(pt.x, pt.p)
+            guess = self.cn.last_x.get(j, pt.x)
+            res = _correct_on_plane(self.cont, pt, guess, tx, tp, w)
+            if res is None and guess is not pt.x:
+                res = _correct_on_plane(self.cont, pt, pt.x, tx, tp, w)
+            if res is None:
+                # its hyperplane misses the new curve nearby (a fold receded past the node): a hole,
+                # bridged by the nodes either side (see _split)
+                self.points[j] = None
+                return None
+            q = _point_from_correction(self.cont, pt, res, boundary, w)
+            if q.kind.startswith("event:"):
+                q.kind = "regular"  # the reference's fold, corrected on its hyperplane: a node near the fold now
+            if any(np.sign(q.slopes[n]) == 0 for n in SPLITS):
+                raise LocalFailure("a slope exactly zero at a corrected node")
+            self.points[j] = q
+            self.cn.last_x[j] = q.x
+        return self.points[j]
+
+    def folds(self, i, j):
+        """The extrema of ṁ* and m_T* between corrected nodes i and j (any sign change of a slope)."""
+        if (i, j) not in self.events:
+            a, b = self.point(i), self.point(j)
+            evs = []
+            for n in SPLITS:
+                if np.sign(a.slopes[n]) * np.sign(b.slopes[n]) < 0:
+                    ev = self.cont._locate(a, b, n)
+                    if ev is None or not np.isfinite(ev.p):
+                        raise LocalFailure("a fold could not be located")
+                    evs.append(ev)
+            self.events[(i, j)] = sorted(evs, key=lambda q: q.s)
+        return self.events[(i, j)]
+
+    def branches(self, lo, hi):
+        key = (lo, hi)
+        if key not in self._branches:
+            self._branches[key] = self._split(lo, hi)
+        return self._branches[key]
+
+    def _split(self, lo, hi):
+        """[(identity, BranchCurve, starts at node lo, ends at node hi)] of the stable branches of nodes lo..hi.
+
+        The cuts are where the corrected curve has them now: every sign change of dṁ*/ds or dm_T*/ds
+        between consecutive corrected nodes, located by the tracer's event locator (a fold may have
+        moved past its neighbours, vanished, or appeared); stable where the two slopes have one sign
+        and negligible between two folds as :func:`chutecli.analysis.branches.split_curve` decides on
+        a full trace, whose events are the sign changes between its nodes too.  A branch keeps its
+        reference index as identity when it is the only one here holding that reference branch's
+        nodes, with no node of another, and its stability is the reference's; otherwise its identity
+        is new (``"<index>~<k>"``): a finite difference across it is one across a switch of branch.
+        """
+        from .branches import NEGLIGIBLE, _piece_sign
+
+        good = [j for j in range(lo, hi + 1) if self.point(j) is not None]
+        if len(good) < 2:
+            return None  # the window must grow
+        if any(b - a > MAX_HOLE + 1 for a, b in pairwise(good)):
+            raise LocalFailure("the corrector failed at too many neighbouring nodes")
+        j0 = good[0]
+        seq, cuts = [self.point(j0)], []
+        ids = [None if self.cn.nodes[j0].kind.startswith("event:") else self.cn.branch_ids[j0]]
+        for i, j in pairwise(good):
+            for ev in self.folds(i, j):
+                cuts.append(len(seq))
+                seq.append(ev)
+                ids.append(None)
+            seq.append(self.point(j))
+            ids.append(None if self.cn.nodes[j].kind.startswith("event:") else self.cn.branch_ids[j])
+        bounds = [0] + cuts + [len(seq) - 1]
+        segs = []
+        for a, z in pairwise(bounds):
+            seg = seq[a:z + 1]
+            if len(seg) < 2:
+                continue
+            stable = _piece_sign(seg, "flow_rate") * _piece_sign(seg, "holdup") > 0
+            q = np.array([pt.values["flow_rate"] for pt in seg])
+            m = np.array([pt.values["holdup"] for pt in seg])
+            tiny = (np.ptp(q) < NEGLIGIBLE * np.max(np.abs(q))) and (np.ptp(m) < NEGLIGIBLE * np.max(np.abs(m)))
+            if tiny and a in cuts and z in cuts:
+                continue
+            owners = [i for i in ids[a:z + 1] if i is not None]
+            major = max(set(owners), key=owners.count) if owners else None
+            # a fold that moved past the node next to it puts one node of the neighbouring branch here
+            moved = len(owners) - owners.count(major) > 1 if owners else True
+            segs.append((major, moved, stable, seg, a == 0, z == len(seq) - 1))
+        out = []
+        for n, (major, moved, stable, seg, first, last) in enumerate(segs):
+            if not stable:
+                continue
+            same = (not moved and self.cn.branch_info.get(major) == stable
+                    and sum(m == major and st for m, _, st, *_ in segs) == 1)
+            ident = major if same else f"{major}~{n}"
+            bc = BranchCurve(self.cn.theta_deg, ident, self.cn.curve, True, False, np.array([q.s for q in seg]),
+                             np.array([q.values["holdup"] for q in seg]), np.array([q.values["flow_rate"] for q in seg]),
+                             np.exp([q.p for q in seg]))
+            out.append((ident, bc, first, last))
+        return out
+
+
+def local_residuals(case, frame, ref: Reference, overrides, grid_points, rows=None):
+    """(residuals, nearest branch identity per point) at the parameters ``overrides`` near ``ref``.
+
+    Per point and candidate branch, a window of the reference curve's nodes around the point's
+    nearest segment is corrected at the new parameters (two nodes to start with) and grows one node
+    at a time while a nearest point of one of its stable branches lies within a node of a cut end
+    (the curve goes on beyond it).  ``rows``: only these rows of ``frame`` (the arrays returned are
+    theirs, in that order), e.g. one inclination's.  Raises LocalFailure (see the module docstring).
     """
-    segs, cur, pos = [], [], 0
-    branch = piece.branch_ids[0]
-    for n, name in piece.events:
-        lo, hi = max(pos, n - FOLD_EXTRA), min(len(new) - 1, n + FOLD_EXTRA)
-        sg = np.sign([q.slopes[name] for q in new[lo:hi + 1]])
-        change = [k for k in range(len(sg) - 1) if sg[k] != sg[k + 1]]
-        if len(change) != 1 or sg[0] == 0 or sg[-1] == 0 or False:
-            raise LocalFailure(f"the slopes near a fold changed sign elsewhere ({name} {sg} at {n}, from {pos})")
-        k = lo + change[0]
-        if sg[change[0] + 1] == 0:  # exactly on a node
-            ev, upto = new[k + 1], k + 2
-            cur = cur + new[pos:k + 1]
-        else:
-            ev = cont._locate(new[k], new[k + 1], name)
-            upto = k + 1
-            cur = cur + new[pos:upto]
-        segs.append((branch, cur + [ev]))
-        cur, pos, branch = [ev], upto, piece.branch_ids[n + 1]
-    segs.append((branch, cur + new[pos:]))
-    out = []
-    for bidx, seg in segs:
-        stable, sq_, sm_ = piece.branch_info[bidx]
-        # between folds the slopes of m_T* and ṁ* keep the reference branch's signs
-        for q in (seg[1:-1] if len(seg) > 2 else seg):
-            if np.sign(q.slopes["flow_rate"]) != sq_ or np.sign(q.slopes["holdup"]) != sm_:
-                raise LocalFailure("a new extremum of m_T* or ṁ* near a data point")
-        out.append((bidx, stable, seg))
-    return out
+    conts, wins = {}, {}
 
+    def window(th, k):
+        if (th, k) not in wins:
+            if th not in conts:
+                conts[th] = _continuation(case, th, grid_points, overrides)
+            wins[(th, k)] = _Window(conts[th], ref.curves[(th, k)])
+        return wins[(th, k)]
 
-def local_residuals(case, frame, ref: Reference, overrides, grid_points):
-    """(residuals, nearest reference branch per point) at the parameters ``overrides`` near ``ref``.
-
-    Raises LocalFailure (see the module docstring).
-    """
-    curves = {}  # (θ, branch) -> list of (BranchCurve, piece-end flags)
-    for th, pieces in ref.pieces.items():
-        cont = _continuation(case, th, grid_points, overrides)
-        for piece in pieces:
-            new = _correct_piece(cont, piece)
-            for bidx, stable, seg in _branches_of_piece(cont, piece, new):
-                if not stable:
-                    continue
-                s = np.array([q.s for q in seg])
-                bc = BranchCurve(th, bidx, piece.curve, True, False, s, np.array([q.values["holdup"] for q in seg]),
-                                 np.array([q.values["flow_rate"] for q in seg]), np.exp([q.p for q in seg]))
-                cut_lo = seg[0] is new[0] and not piece.true_ends[0]
-                cut_hi = seg[-1] is new[-1] and not piece.true_ends[1]
-                curves.setdefault((th, bidx), []).append((bc, cut_lo, cut_hi))
-            piece.last_x = [q.x for q in new]
-    r = np.empty(len(frame))
-    ids = np.empty(len(frame), dtype=object)
-    for i, rec in enumerate(frame.to_dict("records")):
+    found = []  # per point: [(d, m, q, identity, reference distance of its anchor)]
+    every = frame.to_dict("records")
+    rows = list(range(len(every))) if rows is None else [int(i) for i in rows]
+    recs = [every[i] for i in rows]
+    for i, rec in zip(rows, recs):
         m0, q0, sm, sq = (float(rec[k]) for k in ("m_T_star", "mdot_star", "m_T_star_err", "mdot_star_err"))
-        best = None
-        for key in ref.candidates[i]:
-            # the nearest point of this branch over its pieces (several when windows of other points are on it)
-            near = None
-            for bc, cut_lo, cut_hi in curves.get(key, []):
-                if not bc.usable:
+        spans = [[th, k, j, j + 1, d_ref] for th, k, _, j, d_ref in ref.anchors[i]]
+        for _ in range(MAX_WINDOW):
+            near, grow = [], None
+            for w, (th, k, lo, hi, d_ref) in enumerate(spans):
+                win = window(th, k)
+                last = len(win.cn.nodes) - 1
+                split = win.branches(lo, hi)
+                if split is None:  # fewer than two nodes could be corrected: grow both ways
+                    if lo > 0:
+                        near.append((np.inf, 0.0, 0.0, None, d_ref, w, -1))
+                    if hi < last:
+                        near.append((np.inf, 0.0, 0.0, None, d_ref, w, +1))
+                    if lo == 0 and hi == last:
+                        raise LocalFailure("the corrector failed on a whole curve")
                     continue
-                d, mn, qn = bc.nearest(m0, q0, sm, sq)
-                if near is None or d < near[0]:
-                    seg = _nearest_segment(bc, m0, q0, sm, sq)
-                    at_cut = (cut_lo and seg < 1) or (cut_hi and seg > bc.s.size - 3)
-                    near = (d, mn, qn, at_cut)
-            if near is None:
-                continue
-            if near[3]:
-                if near[0] <= ref.nearest[i] + CANDIDATE_MARGIN:
-                    raise LocalFailure("a nearest point at the cut end of a piece")
-                continue
-            if best is None or near[0] < best[0]:
-                best = (*near[:3], key)
-        if best is None:
+                for ident, bc, first, end in split:
+                    if not bc.usable:
+                        continue
+                    d, mn, qn = bc.nearest(m0, q0, sm, sq)
+                    seg = _nearest_segment(bc, m0, q0, sm, sq)  # on the same dense samples (cached)
+                    cut = -1 if (first and lo > 0 and seg < 1) else (+1 if (end and hi < last and seg > bc.s.size - 3)
+                                                                    else 0)
+                    near.append((d, mn, qn, (th, ident), d_ref, w, cut))
+            settled = [x for x in near if x[6] == 0]
+            # beyond a cut end the distance is lower than at it, by any amount (near a fold a branch
+            # slides along itself fast): every such window grows until its nearest point is inside it
+            grow = [x for x in near if x[6] != 0]
+            if not grow:
+                break
+            for x in grow:
+                sp = spans[x[5]]
+                if x[6] < 0:
+                    sp[2] -= 1
+                else:
+                    sp[3] += 1
+                if sp[3] - sp[2] > MAX_WINDOW:
+                    raise LocalFailure("a nearest point slid further than a window may grow")
+        else:
+            raise LocalFailure("a window did not settle")
+        if not settled:
             raise LocalFailure("no candidate branch left for a point")
-        d, mn, qn, key = best
-        if d > ref.nearest[i] + CANDIDATE_MARGIN / 2:
-            raise LocalFailure("a point moved away from every candidate branch")
+        if any(isinstance(x[3][1], str) and x[0] <= RESIDUAL_CAP for x in settled):
+            # a fold appeared, vanished or moved past a reference branch's nodes near this point: nodes
+            # between its windows may now hold a stable branch no window sees
+            raise LocalFailure("the branch structure changed near a point")
+        found.append(settled)
+    # a branch that was no candidate (farther than nearest + CANDIDATE_MARGIN at the reference) moves
+    # about as much as the candidates: the answer holds only while it cannot have come nearer
+    shift = {}
+    for rec, near in zip(recs, found):
+        th = float(rec["theta_deg"])
+        for d, *_, d_ref, _w, _c in near:
+            shift[th] = max(shift.get(th, 0.0), abs(d - d_ref))
+    r = np.empty(len(rows))
+    ids = np.empty(len(rows), dtype=object)
+    for n, (i, rec, near) in enumerate(zip(rows, recs, found)):
+        m0, q0 = float(rec["m_T_star"]), float(rec["mdot_star"])
+        d, mn, qn, key = min(near, key=lambda x: x[0])[:4]
+        if d > ref.nearest[i] + CANDIDATE_MARGIN - SHIFT_FACTOR * shift[float(rec["theta_deg"])]:
+            raise LocalFailure("a point moved so far that a branch left out of its candidates could be nearer")
         sign = 1.0 if (qn > q0 or (qn == q0 and mn < m0)) else -1.0
-        r[i] = float(np.clip(sign * d, -RESIDUAL_CAP, RESIDUAL_CAP))
-        ids[i] = key
+        r[n] = float(np.clip(sign * d, -RESIDUAL_CAP, RESIDUAL_CAP))
+        ids[n] = key
     return r, ids
 
 
