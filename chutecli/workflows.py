@@ -864,7 +864,7 @@ class FitResult(_FormerNames):
 def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bounds=(), grid: int = 3,
         starts: int = 2, max_evals: int = 25, residual: str = "distance", grid_points: int = 41, H_over_d_range=None,
         jobs: int = 1, progress=False, scheduler=None, design: int = 8, profile: bool = True,
-        warm: bool = True, derivatives: str = "branch", *, hd_range=None) -> FitResult:
+        warm: bool = False, derivatives: str = "branch", *, hd_range=None) -> FitResult:
     """Fit uncertain parameters (φ′, e_w, Fr, α) to measured points by weighted least squares (``chute fit``).
 
     Parameters
@@ -890,6 +890,7 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
         parameters) instead of tracing again; where that cannot vouch for the answer (the branch
         structure changed near a point, ...) the set is traced in full (``evaluation_counts``
         counts both).  The ``distance`` residual only; the answer is always from a full trace.
+        Opt-in: on the bundled data it saves 13 of 52 full traces but costs as much CPU as it saves.
     derivatives : {"branch", "differences"}
         How the local runs get ∂r/∂u: ``branch`` (default), the derivative of each point's distance
         along its nearest stable branch, computed with every full trace (no extra parameter sets;

@@ -20,12 +20,15 @@ reference (the finite-difference perturbations, small steps, the profiles) is
 evaluated from the reference's states near the data points, continued to the
 new parameters by Newton's method, with the folds located again; where that
 cannot vouch for the answer (see that module) it is traced in full.  The
-answer's χ² and fit-points.csv always come from a full trace.  ``warm=True`` is the
-default: on the bundled data it turns the answer's central-difference Jacobian, the local
-runs' last steps and parts of the profiles into local evaluations (41 full traces and 33
-local evaluations instead of 54 full traces, 11 local attempts falling back, all because the
-branch structure changed near a point; the same answer to the digits printed); the counts
-are in ``evaluation_counts``.
+answer's χ² and fit-points.csv always come from a full trace.  ``warm=False`` (the
+default) traces every set in full: measured side by side (benchmarks/fit_cpu.py, CPU time of
+``Fitter(..., jobs=1)`` on the bundled command, both runs concurrently, load 10-13), the warm
+fit took 39 full traces and 33 local evaluations (11 more local attempts fell back, all because
+the branch structure changed near a point) against 52, with the same answer and χ² to every
+digit, but 205 s of CPU against 195 s: a local evaluation, whose windows must follow nearest
+points that slide many nodes along a branch near its folds, costs about as much as the full
+traces it saves.  So warm starts stay opt-in (``evaluation_counts`` counts local evaluations,
+fallbacks and their reasons).
 
 *Search.*  The misfit has jumps where branches appear, vanish or swap as v
 changes, so a local method alone can stall on the wrong side of one.
@@ -295,7 +298,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=True, derivatives="branch"):
+                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch"):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]

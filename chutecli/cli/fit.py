@@ -52,7 +52,7 @@ def fit(
     warm: Annotated[bool, typer.Option("--warm/--no-warm", help="Evaluate parameter sets near a traced one from its "
                                                                  "states near the data points (a full trace where "
                                                                  "the branch structure changed there); the answer "
-                                                                 "is from a full trace either way.")] = True,
+                                                                 "is from a full trace either way; not faster yet).")] = False,
     strict: Annotated[bool, typer.Option("--strict", help="Exit 1 when the fit is flagged (p < 1e-3, no minimum, "
                                                           "an inconsistent Jacobian, a search failure); the files "
                                                           "are written either way.")] = False,
@@ -97,7 +97,7 @@ def fit(
 
 
 def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, jobs, residual, grid, starts, max_evals, target,
-              plot, design=8, derivatives="branch", warm=True):
+              plot, design=8, derivatives="branch", warm=False):
     from ..workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(measured.frame)} points …"
