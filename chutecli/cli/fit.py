@@ -49,10 +49,6 @@ def fit(
         "--derivatives", help="How the local runs differentiate the misfit: 'branch' (along each point's nearest "
                               "stable branch, with every traced set: no extra sets) or 'differences' (finite "
                               "differences: two more parameter sets per step).")] = "branch",
-    warm: Annotated[bool, typer.Option("--warm/--no-warm", help="Evaluate parameter sets near a traced one from its "
-                                                                 "states near the data points (a full trace where "
-                                                                 "the branch structure changed there); the answer "
-                                                                 "is from a full trace either way; not faster yet).")] = False,
     strict: Annotated[bool, typer.Option("--strict", help="Exit 1 when the fit is flagged (p < 1e-3, no minimum, "
                                                           "an inconsistent Jacobian, a search failure); the files "
                                                           "are written either way.")] = False,
@@ -91,13 +87,13 @@ def fit(
         _warn_bases(measured, case)
         err.print(measured.describe(), highlight=False, soft_wrap=True)
         flagged = _fit_into(case, measured, params, (vary, list(bounds or ())), H_over_d_range, grid_points, jobs, residual, grid,
-                            starts, max_evals, target, plot, design, derivatives, warm)
+                            starts, max_evals, target, plot, design, derivatives)
     if strict and flagged:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 
 def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, jobs, residual, grid, starts, max_evals, target,
-              plot, design=8, derivatives="branch", warm=False):
+              plot, design=8, derivatives="branch"):
     from ..workflows import fit as fit_to
 
     with err.status(f"fitting {', '.join(p.name for p in params)} to {len(measured.frame)} points …"
@@ -108,7 +104,7 @@ def _fit_into(case, measured, params, vary_bounds, H_over_d_range, grid_points, 
         try:
             fitted = fit_to(case, measured, vary=vary_bounds[0], bounds=vary_bounds[1], grid=grid, starts=starts, max_evals=max_evals, residual=residual,
                             grid_points=grid_points, H_over_d_range=H_over_d_range, jobs=jobs, progress=note,
-                            design=design, derivatives=derivatives, warm=warm)
+                            design=design, derivatives=derivatives)
         except SolverError as exc:
             _fail(str(exc), EXIT_NOT_CONVERGED)
         except ChuteError as exc:
