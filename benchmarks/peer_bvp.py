@@ -77,7 +77,7 @@ from chutecli.model import free_surface  # noqa: E402
 from chutecli.numerics import compiled, grids  # noqa: E402
 from chutecli.numerics import discretisation as disc  # noqa: E402
 from chutecli.numerics.picard import picard_solve, picard_state  # noqa: E402
-from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state  # noqa: E402
+from chutecli.numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, refine  # noqa: E402
 from chutecli.solution import solution_from_state  # noqa: E402
 
 FLOWS = [("smooth", 16.0, 5.0), ("smooth", 16.0, 10.0), ("smooth", 16.0, 20.0),
@@ -143,32 +143,32 @@ def start_state(x81):
 
 
 class Chutecli:
-    """Newton from the start on one grid (plain N) or on N and 2N − 1 (Richardson N)."""
+    """Newton from the start on one grid (plain N) or on N and 2N − 1 (Richardson N).
+
+    Through :func:`chutecli.numerics.steady.refine`, the call a default ``chute solve`` makes for its
+    refinements: with the kernels, one compiled call interpolates, solves and evaluates the functionals
+    on each grid; on the numpy path it is the Python loop (interpolate_state, Newton, Solution's sums).
+    """
 
     def __init__(self, prm, x0):
         self.prm, self.x0, self.g81 = prm, x0, disc.Grid.uniform(81)
 
-    def plain(self, n, tol=1e-10):
-        if n == 81:
-            x, g = self.x0, self.g81
-        else:
-            g = disc.Grid.uniform(n)
-            x = interpolate_state(self.x0, self.g81, g, self.prm)
-        r = DiscreteProblem(self.prm, g, NewtonOptions(tol=tol)).solve(x)
-        if not r.converged:
+    def _chain(self, counts, tol):
+        grids_ = [self.g81 if n == 81 else disc.Grid.uniform(n) for n in counts]
+        results, q = refine(self.prm, self.x0, self.g81, grids_, NewtonOptions(tol=tol))
+        if len(results) < len(grids_) or not results[-1].converged:
             return None
-        return functionals(r.x, g, self.prm), r.x, g
+        if q is None:
+            q = np.array([functionals(r.x, g, self.prm) for r, g in zip(results, grids_)])
+        return q, results[-1].x, grids_[-1]
+
+    def plain(self, n, tol=1e-10):
+        out = self._chain((n,), tol)
+        return None if out is None else (out[0][0], out[1], out[2])
 
     def richardson(self, n, tol=1e-10):
-        first = self.plain(n, tol)
-        if first is None:
-            return None
-        q1, x, g = first
-        fine = disc.Grid.uniform(grids.refined_counts(n)[0])
-        r = DiscreteProblem(self.prm, fine, NewtonOptions(tol=tol)).solve(interpolate_state(x, g, fine, self.prm))
-        if not r.converged:
-            return None
-        return grids.richardson(functionals(r.x, fine, self.prm), q1), r.x, fine
+        out = self._chain((n, grids.refined_counts(n)[0]), tol)
+        return None if out is None else (grids.richardson(out[0][1], out[0][0]), out[1], out[2])
 
     def run(self, config):
         kind, n, tol = config

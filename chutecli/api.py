@@ -19,7 +19,7 @@ from .model.parameters import FlowParameters
 from .numerics import discretisation as disc
 from .numerics import grids, shooting
 from .numerics.grids import clustered_grid, tail_cell  # noqa: F401 (the grid policy lives in numerics.grids)
-from .numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, state_from_profiles
+from .numerics.steady import DiscreteProblem, NewtonOptions, interpolate_state, refine, state_from_profiles
 from .solution import Solution, solution_from_state
 
 #: Surface-temperature scan used to seed cold starts (see numerics/shooting.py).
@@ -343,40 +343,49 @@ def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Sol
     if grids.refined_counts(n)[1] > GRID_POINTS_RANGE[1]:
         return sol  # the finest grid would pass the residual's round-off floor: the n-point answer, as such
     T_top = float(sol.T_star[-1])
-    x, grid = sol.state, disc.Grid(sol.Y)
-    levels, iterations = [], 0
-    for m in (n, *grids.refined_counts(n)):
-        target = grids.solve_grid(prm, m, T_top)
-        if target != grid:
-            result = DiscreteProblem(prm, target, options).solve(interpolate_state(x, grid, target, prm))
-            if not result.converged:
-                raise SolverError(
-                    f"the solve converged on {n} points but not on the refined grid of {target.n_points} "
-                    f"({result.message}, residual {result.residual_norm:.3e}); near a fold the finer grids "
-                    f"may have no state close by: set numerics.richardson = false for the {n}-point answer, "
-                    f"or change -n; {_describe(prm)}",
-                    residual_norm=result.residual_norm, iterations=result.iterations, parameters=prm)
-            x, grid, residual, iterations = result.x, target, result.residual_norm, result.iterations
-        else:
-            residual, iterations = sol.residual_norm, sol.iterations
-        levels.append(solution_from_state(x, grid, prm, case_name=sol.case_name, start=sol.start, converged=True,
-                                          residual_norm=residual, iterations=iterations, model=sol.model,
-                                          n_solutions_found=sol.n_solutions_found))
+    grid = disc.Grid(sol.Y)
+    targets = [grids.solve_grid(prm, m, T_top) for m in (n, *grids.refined_counts(n))]
     names = ("holdup", "flow_rate", "slip_velocity")
-    q = np.array([[getattr(level, k) for k in names] for level in levels])
+    same = targets[0] == grid  # sol is on the n-point grid already: nothing to solve there
+    # the refinements in one call (compiled, with their functionals, when the kernels cover the case)
+    results, q = refine(prm, sol.state, grid, targets[1:] if same else targets, options)
+    for target, result in zip(targets[1:] if same else targets, results):
+        if not result.converged:
+            raise SolverError(
+                f"the solve converged on {n} points but not on the refined grid of {target.n_points} "
+                f"({result.message}, residual {result.residual_norm:.3e}); near a fold the finer grids "
+                f"may have no state close by: set numerics.richardson = false for the {n}-point answer, "
+                f"or change -n; {_describe(prm)}",
+                residual_norm=result.residual_norm, iterations=result.iterations, parameters=prm)
+
+    def level(x, target, residual, iterations):
+        return solution_from_state(x, target, prm, case_name=sol.case_name, start=sol.start, converged=True,
+                                   residual_norm=residual, iterations=iterations, model=sol.model,
+                                   n_solutions_found=sol.n_solutions_found)
+
+    last = results[-1]
+    finest = level(last.x, targets[-1], last.residual_norm, last.iterations)
+    if q is None:
+        levels = [level(r.x, t, r.residual_norm, r.iterations) for t, r in zip(targets[-len(results):], results)]
+        q = np.array([[getattr(s, k) for k in names] for s in levels])
+        T_tops = [float(s.T_star[-1]) for s in levels]
+    else:
+        T_tops = [float(np.exp(r.x[1::5][-1])) for r in results]
+    if same:
+        q = np.vstack([[getattr(sol, k) for k in names], q])
+        T_tops = [T_top, *T_tops]
     extrapolated = grids.richardson(q[2], q[1])
     previous = grids.richardson(q[1], q[0])
     with np.errstate(divide="ignore", invalid="ignore"):
         order = np.log2(np.abs((q[0] - q[1]) / (q[1] - q[2])))
         estimated = (previous - extrapolated) / 7.0 / extrapolated
-    finest = levels[-1]
     info = {
         **dict(zip(names, map(float, extrapolated))),
         "on_profile_grid": dict(zip(names, map(float, q[2]))),
-        "grid_points": [level.grid_points for level in levels],
+        "grid_points": [t.n_points for t in targets],
         "observed_order": dict(zip(names, map(float, order))),
         "estimated_error": dict(zip(names, map(float, estimated))),
-        "T_star_top": [float(level.T_star[-1]) for level in levels],
+        "T_star_top": T_tops,
     }
     from dataclasses import replace
 

@@ -169,3 +169,72 @@ def test_huge_iteration_limits_and_bad_step_limits(smooth_case):
         assert_same(big.solve(x0), python_loop(big, x0))
         with pytest.raises(ValueError, match="max_step"):
             cn.solve(x0, grid, sol.parameters, 1e-10, 60, np.ones(5), 1 / 1024)
+
+
+def _chain(prm, x, grid, targets, options, compiled_chain):
+    from chutecli.numerics import steady
+
+    if compiled_chain:
+        return steady.refine(prm, x, grid, targets, options)
+    # the Python chain refine runs when the compiled one does not apply: interpolate_state, then the
+    # (compiled) Newton loop, grid by grid
+    results = []
+    for target in targets:
+        r = DiscreteProblem(prm, target, options).solve(
+            x if target == grid else steady.interpolate_state(x, grid, target, prm))
+        results.append(r)
+        if not r.converged:
+            break
+        x, grid = r.x, target
+    return results, None
+
+
+@pytest.mark.parametrize("theta,hd", [(16.0, 10.0), (16.0, 60.0)])
+def test_a_refinement_chain_in_one_call_matches_the_python_chain(smooth_case, theta, hd):
+    """steady.refine's compiled chain (compiled/newton.py::refine_box): interpolation, Newton and the
+    functionals of each grid in one call, the same numbers as the Python chain to round-off, and
+    m_T*, ṁ*, u*_slip as Solution computes them from the states (Solution.holdup etc.)."""
+    from chutecli.solution import solution_from_state
+
+    sol = chutecli.solve(smooth_case.with_flow(theta_deg=theta, H_over_d=hd), grid_points=81)
+    prm, grid = sol.parameters, disc.Grid(sol.Y)
+    u, lnT, G, S, z = disc.split(sol.state)
+    x0 = disc.join(1.01 * u, lnT + np.log(1.01), G, S, z)  # a start that needs Newton steps on every grid
+    # uniform refinements, then a non-uniform grid of as many points (an interpolation between them)
+    targets = [disc.Grid.uniform(n) for n in (21, 41, 81, 161)] + [disc.Grid.top_clustered(161, 1e-3)]
+    options = NewtonOptions(tol=1e-10)
+    with kernels(True):
+        results, q = _chain(prm, x0, grid, targets, options, True)
+        reference, none = _chain(prm, x0, grid, targets, options, False)
+    assert none is None and q.shape == (len(targets), 3)
+    assert len(results) == len(reference) == len(targets)
+    for r, ref, target in zip(results, reference, targets):
+        assert r.converged and ref.converged and r.backend == "compiled"
+        assert r.iterations == ref.iterations and r.message == ref.message
+        np.testing.assert_allclose(r.history, ref.history, rtol=1e-6, atol=1e-13)
+        np.testing.assert_allclose(r.x, ref.x, rtol=1e-11, atol=1e-13)
+    for row, r, target in zip(q, results, targets):
+        s = solution_from_state(r.x, target, prm, case_name="", start="", converged=True, residual_norm=0.0,
+                                iterations=0)
+        np.testing.assert_allclose(row, [s.holdup, s.flow_rate, s.slip_velocity], rtol=1e-14)
+
+
+def test_a_refinement_chain_stops_at_the_first_grid_that_fails(smooth_case):
+    from chutecli.numerics import steady
+
+    sol = chutecli.solve(smooth_case, grid_points=81)
+    prm, grid = sol.parameters, disc.Grid(sol.Y)
+    u, lnT, G, S, z = disc.split(sol.state)
+    x0 = disc.join(1.1 * u, lnT, G, S, z)
+    targets = [disc.Grid.uniform(n) for n in (41, 81, 161)]
+    for on in (True, False):
+        with kernels(on):
+            results, q = steady.refine(prm, x0, grid, targets, NewtonOptions(tol=1e-10, maxiter=1))
+        assert len(results) == 1 and not results[0].converged
+        assert results[0].message == "iteration limit reached" and results[0].iterations == 1
+        assert (q is None) == (not on)
+    with kernels(True):
+        # a grid the same as the start's: Newton from the state as it is, no interpolation
+        results, q = steady.refine(prm, sol.state, grid, [grid], NewtonOptions())
+        direct = DiscreteProblem(prm, grid, NewtonOptions()).solve(sol.state)
+    assert_same(results[0], direct)

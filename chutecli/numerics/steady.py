@@ -143,3 +143,38 @@ def interpolate_state(x, old: disc.Grid, new: disc.Grid, prm: FlowParameters):
     fields = [np.interp(new.Y, old.Y, f) for f in (u, lnT, G, z)]
     return state_from_profiles(prm, *fields)
 
+
+
+def refine(prm: FlowParameters, x, grid: disc.Grid, targets, options: NewtonOptions = NewtonOptions()):
+    """The state ``x`` (on ``grid``) carried through the grids ``targets`` in turn, Newton on each.
+
+    On each target: the previous grid's converged state, interpolated (:func:`interpolate_state`;
+    as it is when the target is that grid), is the start of :meth:`DiscreteProblem.solve`.  Stops
+    after the first target that does not converge.  Returns ``(results, functionals)``: a
+    NewtonResult per target tried, and, when the whole chain ran compiled, the (k, 3) array of
+    m_T*, ṁ*, u*_slip on each converged target (:func:`chutecli.numerics.compiled.newton.refine_box`,
+    the numbers :class:`chutecli.solution.Solution` gives to round-off); None otherwise (the caller
+    evaluates them from the states).
+
+    Why one call: a default solve's refinements (n → 2n − 1 → 4n − 3) and a Richardson pair are
+    Newton solves of ~0.3 ms each compiled, and the Python between them (interpolation, state
+    assembly, dispatch, functionals) cost as much again (issue 15).
+    """
+    targets = list(targets)
+    if targets and not DiscreteProblem(prm, grid, options).compiled_newton_declined(x) \
+            and not free_surface.condition(prm).has_tail:
+        from .compiled import newton as compiled_newton
+
+        out = compiled_newton.refine(x, grid, targets, prm, options.tol, options.maxiter,
+                                     NEWTON_DEFAULTS["min_damping"], backend="compiled")
+        if out is not None:
+            return out
+    results = []
+    for target in targets:
+        start = x if target == grid else interpolate_state(x, grid, target, prm)
+        result = DiscreteProblem(prm, target, options).solve(start)
+        results.append(result)
+        if not result.converged:
+            break
+        x, grid = result.x, target
+    return results, None

@@ -26,6 +26,7 @@ from ._jit import jit
 from .band import factor as band_factor
 from .band import solve as band_solve
 from .box import UPPER, box
+from .physics import c, eq
 
 LOWER = UPPER
 
@@ -172,7 +173,15 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping, backend=""):
     except ZeroDivisionError:
         return None
     norm = float(norm)
-    message = {
+    if outcome == START_NOT_FINITE:
+        x = np.array(x0, dtype=float)
+    return NewtonResult(x, outcome == CONVERGED, norm, int(iterations), _message(outcome, norm, info),
+                        history[:n_hist].tolist(), backend)
+
+
+def _message(outcome, norm, info):
+    """The message :func:`chutecli.numerics.newton.newton` gives for the same outcome."""
+    return {
         CONVERGED: "converged",
         LIMIT: "iteration limit reached",
         START_NOT_FINITE: "residual is not finite at the starting guess",
@@ -180,7 +189,123 @@ def solve(x0, grid, prm, tol, maxiter, max_step, min_damping, backend=""):
         STEP_NOT_FINITE: "Newton step is not finite",
         LINE_SEARCH_FAILED: f"line search failed (residual {norm:.3e} not reduced)",
     }[outcome]
-    if outcome == START_NOT_FINITE:
-        x = np.array(x0, dtype=float)
-    return NewtonResult(x, outcome == CONVERGED, norm, int(iterations), message,
-                        history[:n_hist].tolist(), backend)
+
+
+@jit
+def refine_box(x0, Y0, Ys, starts, P, holdup_factor, flow_factor, tol, maxiter, min_damping,
+               states, q, outcome, iterations, norms, infos, histories, n_hist):
+    """The state ``x0`` (on the nodes ``Y0``) carried through the grids ``Ys[starts[k]:starts[k + 1]]``.
+
+    On each grid: the state of the grid before linearly interpolated in u*, ln T*, G, z, with Σ from
+    the equation of state (:func:`chutecli.numerics.steady.interpolate_state`; taken as it is when
+    the grid is the same), then :func:`newton_box`; the iterate goes to ``states[5 starts[k]:5 starts[k + 1]]``
+    and ``q[k]`` gets m_T* = A ∫ν dY, ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY (trapezium rule, as
+    :class:`chutecli.solution.Solution`; the caller passes the factors A and A^{3/2} (sinθ)^½) and
+    u*_slip = u*(0) (3.13).  A force-balance surface only: no tail above Y = 1.  Stops after the first
+    grid that does not converge; returns the number of grids tried.
+
+    Why: a Richardson pair at the paper's N is two Newton solves of ~0.3 ms each, and the Python
+    around them (interpolation, state assembly, dispatch, functionals) cost as much again (issue 15).
+    """
+    K = starts.size - 1
+    Yp = Y0
+    xp = x0
+    for k in range(K):
+        a, b = starts[k], starts[k + 1]
+        Y = Ys[a:b]
+        N = b - a
+        x_in = np.empty(5 * N)
+        same = Y.size == Yp.size
+        if same:
+            for j in range(N):
+                if Y[j] != Yp[j]:
+                    same = False
+                    break
+        if same:
+            for i in range(5 * N):
+                x_in[i] = xp[i]
+        else:
+            for f in (0, 1, 2, 4):
+                vals = np.interp(Y, Yp, xp[f::5])
+                for j in range(N):
+                    x_in[5 * j + f] = vals[j]
+            for j in range(N):
+                n_ = eq.volume_fraction_from_logit(x_in[5 * j + 4], P.nu0)
+                g0 = c.radial_distribution(n_, P.nu0)
+                x_in[5 * j + 3] = eq.normal_stress(n_, math.exp(x_in[5 * j + 1]), P, g0)
+        h = np.empty(N - 1)
+        for j in range(N - 1):
+            h[j] = Y[j + 1] - Y[j]
+        w = h / (h.sum() / h.size)
+        limits = np.empty(5 * N)
+        for j in range(N):
+            limits[5 * j] = np.inf
+            limits[5 * j + 1] = 4.0
+            limits[5 * j + 2] = np.inf
+            limits[5 * j + 3] = np.inf
+            limits[5 * j + 4] = 3.0
+        x = states[5 * a:5 * b]
+        out, it, norm, nh, info = newton_box(x_in, h, w, P, tol, maxiter, limits, min_damping, x, histories[k])
+        outcome[k], iterations[k], norms[k], infos[k], n_hist[k] = out, it, norm, info, nh
+        if out == START_NOT_FINITE:
+            for i in range(5 * N):
+                x[i] = x_in[i]
+        if out != CONVERGED:
+            return k + 1
+        s0 = 0.0
+        s1 = 0.0
+        nu_prev = eq.volume_fraction_from_logit(x[4], P.nu0)
+        for j in range(N - 1):
+            nu_next = eq.volume_fraction_from_logit(x[5 * (j + 1) + 4], P.nu0)
+            s0 += h[j] * (nu_next + nu_prev) / 2.0
+            s1 += h[j] * (nu_next * x[5 * (j + 1)] + nu_prev * x[5 * j]) / 2.0
+            nu_prev = nu_next
+        q[k, 0] = holdup_factor * s0
+        q[k, 1] = flow_factor * s1
+        q[k, 2] = x[0]
+        Yp = Y
+        xp = x
+    return K
+
+
+def refine(x0, grid0, targets, prm, tol, maxiter, min_damping, backend=""):
+    """:func:`refine_box` for :func:`chutecli.numerics.steady.refine`: a list of NewtonResult (one per grid
+    tried) and the (k, 3) array of m_T*, ṁ*, u*_slip on each converged grid; None (the caller runs the
+    Python loop) where :func:`solve` would hand back.  The force-balance surface only (no tail)."""
+    from ..newton import NewtonResult
+    from .physics import params
+
+    if int(maxiter) > MAX_ITERATIONS:
+        return None
+    from .box import _check_size
+
+    # fresh writable arrays: numba types a read-only array apart (another signature, compiled on first use)
+    x0 = np.array(x0, dtype=float)
+    _check_size(x0, grid0)
+    K = len(targets)
+    sizes = [t.n_points for t in targets]
+    starts = np.zeros(K + 1, dtype=np.int64)
+    starts[1:] = np.cumsum(sizes)
+    Ys = np.concatenate([t.Y for t in targets]).astype(float, copy=False)
+    states = np.empty(5 * int(starts[-1]))
+    q = np.full((K, 3), np.nan)
+    outcome = np.zeros(K, dtype=np.int64)
+    iterations = np.zeros(K, dtype=np.int64)
+    infos = np.zeros(K, dtype=np.int64)
+    n_hist = np.zeros(K, dtype=np.int64)
+    norms = np.zeros(K)
+    histories = np.empty((K, int(maxiter) + 1))
+    A = float(prm.A)
+    try:
+        tried = refine_box(x0, np.array(grid0.Y, dtype=float), Ys, starts, params(prm), A,
+                           float(prm.A**1.5 * np.sqrt(prm.sin_theta)), float(tol), int(maxiter),
+                           float(min_damping), states, q, outcome, iterations, norms, infos, histories, n_hist)
+    except ZeroDivisionError:
+        return None
+    results = []
+    for k in range(int(tried)):
+        norm = float(norms[k])
+        results.append(NewtonResult(states[5 * starts[k]:5 * starts[k + 1]], bool(outcome[k] == CONVERGED), norm,
+                                    int(iterations[k]), _message(int(outcome[k]), norm, int(infos[k])),
+                                    histories[k, :n_hist[k]].tolist(), backend))
+    return results, q[:int(tried)]
