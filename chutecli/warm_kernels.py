@@ -1,8 +1,9 @@
 """Compile every kernel into numba's disk cache, then mark the cache ready: ``python -m chutecli.warm_kernels``.
 
 Started, detached, by a first ``chute`` run that found the cache cold
-(:func:`chutecli.numerics.compiled.enabled`); that run answers on the numpy
-path meanwhile, and later runs load the kernels.  Safe to run at any time,
+(:func:`chutecli.numerics.compiled.enabled`), with ``--background``: at a
+lower CPU priority (niceness +10) than that run, which answers on the numpy
+path meanwhile; later runs load the kernels.  Safe to run at any time,
 several at once or killed half-way:
 
 - one compiles at a time: the others find the lock (``fcntl.flock``, released
@@ -20,6 +21,9 @@ from __future__ import annotations
 
 import os
 import sys
+
+#: Added to the niceness of a compile started by a first run (``--background``): a lower CPU priority than that run's.
+BACKGROUND_NICENESS = 10
 
 
 def warm() -> None:
@@ -44,10 +48,17 @@ def warm() -> None:
     banded.matvec(ab, 6, 6, np.ones(20))
 
 
-def main() -> int:
+def main(background: bool = False) -> int:
     import fcntl
 
     os.environ["CHUTECLI_FIRST_RUN"] = "compile"  # this process compiles, whatever it inherited
+    if background:
+        try:
+            # behind the run that started it: on a 2-core machine the compile otherwise competes for
+            # the core the answer (numpy path, files, plot) is waiting for (issue 15)
+            os.nice(BACKGROUND_NICENESS)
+        except (AttributeError, OSError):
+            pass
     from chutecli.numerics import compiled
 
     compiled.set_enabled(True)
@@ -73,4 +84,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(background="--background" in sys.argv[1:]))

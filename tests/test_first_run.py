@@ -30,6 +30,7 @@ def mark(monkeypatch, tmp_path):
     """The ready mark moved to a temporary folder (the real cache is not touched)."""
     path = tmp_path / "kernels.ready"
     monkeypatch.setattr(compiled, "ready_mark", lambda: str(path))
+    monkeypatch.setattr(compiled, "_in_tree_mark", lambda: str(path))
     return path
 
 
@@ -52,6 +53,44 @@ def test_a_cold_cache_answers_on_numpy_and_compiles_in_the_background(monkeypatc
     with kernels(True):
         assert compiled.enabled()                  # library use: compiles on first use, as before
     assert started == [True]
+
+
+def test_a_cold_in_tree_cache_is_seen_without_numba(tmp_path):
+    """An ordinary install (numba caches beside the sources): a first run's cold cache is found without
+    importing numba or the kernel modules (~0.6 s CPU of a first run, issue 15), and the compile it
+    starts runs at a lower priority (``--background``)."""
+    code = ("import os, sys; os.environ['CHUTECLI_FIRST_RUN'] = 'background'\n"
+            "from chutecli.numerics import compiled\n"
+            f"compiled._in_tree_mark = lambda: {str(tmp_path / 'absent.ready')!r}\n"
+            "started = []\n"
+            "compiled._start_warm_process = lambda: started.append(True)\n"
+            "print(compiled.enabled(), started, 'numba' in sys.modules, os.environ['CHUTECLI_KERNELS'])\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    assert out == ["False", "[True]", "False", "numpy"]
+
+
+def test_in_tree_mark_is_ready_mark_where_numba_caches_beside_the_sources(monkeypatch, tmp_path):
+    """The guess without numba names numba's own answer (the real ready_mark) or declines."""
+    guess = compiled._in_tree_mark()
+    if guess is not None:
+        assert guess == compiled.ready_mark()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert compiled._in_tree_mark() is None
+
+
+def test_the_background_compile_lowers_its_priority(monkeypatch, mark):
+    from chutecli import warm_kernels as warm
+
+    niced = []
+    monkeypatch.setattr(warm.os, "nice", lambda k: niced.append(k))
+    monkeypatch.setattr(warm, "warm", lambda: None)
+    monkeypatch.setenv("CHUTECLI_FIRST_RUN", "compile")
+    with kernels(True):
+        assert warm.main() == 0 and niced == []              # run by hand: as it is
+        mark.unlink()
+        assert warm.main(background=True) == 0 and niced == [warm.BACKGROUND_NICENESS]
 
 
 def test_workers_get_the_same_decision_as_this_process(monkeypatch, mark):
@@ -86,19 +125,22 @@ def test_the_workers_decision_needs_no_numba_in_this_process_when_the_cache_is_w
     """A --jobs parent runs no kernel: importing numba there only delayed the first worker (issue 16)."""
     code = ("import os, sys; os.environ['CHUTECLI_FIRST_RUN'] = 'background'\n"
             "from chutecli.numerics import compiled\n"
-            "beside = compiled._ready_beside_sources()\n"
-            "print(beside, compiled.enabled_for_workers(), 'numba' in sys.modules)\n"
+            "beside, cold = compiled._ready_beside_sources(), compiled._cold_in_tree()\n"
+            "print(beside, cold, compiled.enabled_for_workers(), 'numba' in sys.modules)\n"
             "mark = compiled.ready_mark()\n"
             "inside = mark is not None and os.path.dirname(mark) == os.path.join(os.path.dirname(compiled.__file__), '__pycache__')\n"
             "print(inside, compiled.ready())\n")
     env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
                          timeout=300, check=True).stdout.split()
-    beside, for_workers, numba_loaded, inside, ready = (w == "True" for w in out)
+    beside, cold, for_workers, numba_loaded, inside, ready = (w == "True" for w in out)
     if inside:  # numba caches beside the sources here: the fast look agrees with numba's
         assert beside == ready
+        assert cold == (not ready)
     if beside:
         assert for_workers and not numba_loaded
+    elif cold:
+        assert not for_workers and not numba_loaded  # certainly cold, seen without numba (issue 15)
     else:
         assert numba_loaded  # it had to ask numba
 

@@ -70,6 +70,13 @@ def enabled() -> bool:
     """
     if _state["on"] and not _state["checked"]:
         _state["checked"] = True
+        if _first_run() == "background" and _cold_in_tree():
+            # cold for certain, seen without numba: importing it and the kernel modules only to
+            # learn that cost a first run ~0.6 s CPU (issue 15); the compile process checks numba
+            _start_warm_process()
+            _state["on"] = False
+            os.environ["CHUTECLI_KERNELS"] = "numpy"
+            return False
         try:
             from . import band, box, newton, physics, scan  # noqa: F401  (decorating compiles nothing yet)
         except (ImportError, RuntimeError, OSError) as exc:
@@ -119,16 +126,42 @@ def ready_mark():
     return os.path.join(folder, f"chutecli-kernels-{sources_digest()[:16]}-numba{numba.__version__}.ready")
 
 
-def _ready_beside_sources() -> bool:
-    """Whether the ready mark is in the package's own ``__pycache__`` (where numba caches an ordinary install),
-    found without importing numba: True only when it is there; False says nothing."""
+def _mark_beside_sources():
+    """Where the ready mark is if numba caches in the package's own ``__pycache__``, found without
+    importing numba (None: no metadata or unreadable sources)."""
     try:
         from importlib.metadata import version
 
         name = f"chutecli-kernels-{sources_digest()[:16]}-numba{version('numba')}.ready"
     except Exception:  # noqa: BLE001  (no metadata, unreadable sources: ask numba instead)
-        return False
-    return os.path.exists(os.path.join(os.path.dirname(__file__), "__pycache__", name))
+        return None
+    return os.path.join(os.path.dirname(__file__), "__pycache__", name)
+
+
+def _ready_beside_sources() -> bool:
+    """Whether the ready mark is in the package's own ``__pycache__`` (where numba caches an ordinary install),
+    found without importing numba: True only when it is there; False says nothing."""
+    path = _mark_beside_sources()
+    return path is not None and os.path.exists(path)
+
+
+def _in_tree_mark():
+    """:func:`ready_mark` without importing numba, where that can be known: numba caches beside the
+    sources (its in-tree locator) when no cache folder is configured (``NUMBA_CACHE_DIR``, a
+    ``.numba_config.yaml`` in the working folder) and the ``__pycache__`` there is writable — an
+    ordinary install.  None: only numba can say."""
+    if os.environ.get("NUMBA_CACHE_DIR") or os.path.exists(".numba_config.yaml"):
+        return None
+    folder = os.path.join(os.path.dirname(__file__), "__pycache__")
+    if not os.access(folder if os.path.isdir(folder) else os.path.dirname(folder), os.W_OK):
+        return None
+    return _mark_beside_sources()
+
+
+def _cold_in_tree() -> bool:
+    """True when the kernels are certainly not compiled (:func:`ready` False), seen without numba."""
+    path = _in_tree_mark()
+    return path is not None and not os.path.exists(path)
 
 
 def enabled_for_workers() -> bool:
@@ -167,7 +200,7 @@ def _start_warm_process() -> None:
            "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}
     env.pop("CHUTECLI_KERNELS", None)
     try:
-        subprocess.Popen([sys.executable, "-m", "chutecli.warm_kernels"], env=env, cwd=root,
+        subprocess.Popen([sys.executable, "-m", "chutecli.warm_kernels", "--background"], env=env, cwd=root,
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True, close_fds=True)
     except OSError:
