@@ -82,11 +82,15 @@ def section0(opts):
     x = problem.solve(state_from_profiles(prm, u, lnT, G, z)).x
     from chutecli.numerics import banded
     r, ab = problem.evaluate(x)
-    how = "analytic, compiled kernel" if compiled.enabled() else "complex step of the numpy residual, 10 colours"
+    how = ("analytic, compiled kernel" if compiled.enabled() else
+           "numpy: the chain rule above the pointwise physics, complex steps only through f2, f3, f5, f4, "
+           "the kink's cell moments and the base rows")
     lu = "compiled band LU" if compiled.enabled() else "LAPACK dgbtrf/dgbtrs via scipy"
     pieces = {
         "residual (real, one evaluation)": lambda: problem.residual(x),
-        f"residual + banded Jacobian ({how})": lambda: problem.evaluate(x),
+        # residual_and_jacobian, not problem.evaluate: that reuses the residual the line search computed
+        f"residual + banded Jacobian ({how})": lambda: disc.residual_and_jacobian(x, grid, prm, 0.0,
+                                                                                 depth_derivative=False),
         f"banded LU factor + solve ({lu}, 5N unknowns)": lambda: banded.solve(ab, disc.BANDWIDTH, -r),
     }
     res["newton_iteration_pieces_N81"] = {}
