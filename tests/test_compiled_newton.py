@@ -216,7 +216,19 @@ def test_a_refinement_chain_in_one_call_matches_the_python_chain(smooth_case, th
     for row, r, target in zip(q, results, targets):
         s = solution_from_state(r.x, target, prm, case_name="", start="", converged=True, residual_norm=0.0,
                                 iterations=0)
-        np.testing.assert_allclose(row, [s.holdup, s.flow_rate, s.slip_velocity], rtol=1e-14)
+        # the same terms summed as numpy sums them: the same bits (nu from the same exp, the tests'
+        # numpy runs without AVX-512, conftest.py)
+        assert row.tolist() == [s.holdup, s.flow_rate, s.slip_velocity]
+
+
+def test_the_pairwise_sum_is_numpys():
+    from chutecli.numerics.compiled.newton import _pairwise_sum
+
+    rng = np.random.default_rng(15)
+    for n in [*range(1, 300), 640, 641, 1280, 2560, 5121]:
+        a = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 3, n)
+        assert _pairwise_sum(a, 0, n) == a.sum(), n
+        assert _pairwise_sum(a, 1, n - 1) == a[1:].sum(), n
 
 
 def test_a_refinement_chain_stops_at_the_first_grid_that_fails(smooth_case):

@@ -191,6 +191,77 @@ def _message(outcome, norm, info):
     }[outcome]
 
 
+@jit(inline="always")
+def _block_sum(a, lo, n):
+    # numpy's pairwise_sum for n <= 128: in order below 8, else eight accumulators
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    m = n - n % 8
+    while i < m:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@jit
+def _pairwise_sum(a, lo, n):
+    """a[lo:lo + n].sum() with numpy's own pairwise summation (the same bits): the sums of
+    :func:`refine_box` are then the very numbers Solution.holdup and .flow_rate give.
+
+    numpy halves blocks of more than 128 (the first half a multiple of 8 long) and adds the two
+    halves' sums; here the same tree is walked with an explicit stack, because numba's disk cache
+    does not reload a self-recursive function safely (it crashed the process that loaded it).
+    """
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    f_lo = np.empty(128, dtype=np.int64)
+    f_n = np.empty(128, dtype=np.int64)
+    f_phase = np.zeros(128, dtype=np.int64)
+    vals = np.empty(128)
+    nv = 0
+    top = 0
+    f_lo[0], f_n[0] = lo, n
+    while top >= 0:
+        l_, m_ = f_lo[top], f_n[top]
+        if m_ <= 128:
+            vals[nv] = _block_sum(a, l_, m_)
+            nv += 1
+            top -= 1
+            continue
+        n2 = m_ // 2
+        n2 -= n2 % 8
+        if f_phase[top] == 0:        # the first half
+            f_phase[top] = 1
+            top += 1
+            f_lo[top], f_n[top], f_phase[top] = l_, n2, 0
+        elif f_phase[top] == 1:      # the second half
+            f_phase[top] = 2
+            top += 1
+            f_lo[top], f_n[top], f_phase[top] = l_ + n2, m_ - n2, 0
+        else:                        # their sum
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            top -= 1
+    return vals[0]
+
+
 @jit
 def refine_box(x0, Y0, Ys, starts, P, holdup_factor, flow_factor, tol, maxiter, min_damping,
                states, q, outcome, iterations, norms, infos, histories, n_hist):
@@ -200,7 +271,8 @@ def refine_box(x0, Y0, Ys, starts, P, holdup_factor, flow_factor, tol, maxiter, 
     the equation of state (:func:`chutecli.numerics.steady.interpolate_state`; taken as it is when
     the grid is the same), then :func:`newton_box`; the iterate goes to ``states[5 starts[k]:5 starts[k + 1]]``
     and ``q[k]`` gets m_T* = A ∫ν dY, ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY (trapezium rule, as
-    :class:`chutecli.solution.Solution`; the caller passes the factors A and A^{3/2} (sinθ)^½) and
+    :class:`chutecli.solution.Solution`, term for term and summed as numpy sums; the caller passes the
+    factors A and A^{3/2} (sinθ)^½) and
     u*_slip = u*(0) (3.13).  A force-balance surface only: no tail above Y = 1.  Stops after the first
     grid that does not converge; returns the number of grids tried.
 
@@ -252,16 +324,16 @@ def refine_box(x0, Y0, Ys, starts, P, holdup_factor, flow_factor, tol, maxiter, 
                 x[i] = x_in[i]
         if out != CONVERGED:
             return k + 1
-        s0 = 0.0
-        s1 = 0.0
+        t0 = np.empty(N - 1)
+        t1 = np.empty(N - 1)
         nu_prev = eq.volume_fraction_from_logit(x[4], P.nu0)
         for j in range(N - 1):
             nu_next = eq.volume_fraction_from_logit(x[5 * (j + 1) + 4], P.nu0)
-            s0 += h[j] * (nu_next + nu_prev) / 2.0
-            s1 += h[j] * (nu_next * x[5 * (j + 1)] + nu_prev * x[5 * j]) / 2.0
+            t0[j] = h[j] * (nu_next + nu_prev) / 2.0
+            t1[j] = h[j] * (nu_next * x[5 * (j + 1)] + nu_prev * x[5 * j]) / 2.0
             nu_prev = nu_next
-        q[k, 0] = holdup_factor * s0
-        q[k, 1] = flow_factor * s1
+        q[k, 0] = holdup_factor * _pairwise_sum(t0, 0, N - 1)
+        q[k, 1] = flow_factor * _pairwise_sum(t1, 0, N - 1)
         q[k, 2] = x[0]
         Yp = Y
         xp = x
