@@ -161,8 +161,8 @@ def refine(prm: FlowParameters, x, grid: disc.Grid, targets, options: NewtonOpti
     assembly, dispatch, functionals) cost as much again (issue 15).
     """
     targets = list(targets)
-    if targets and not DiscreteProblem(prm, grid, options).compiled_newton_declined(x) \
-            and not free_surface.condition(prm).has_tail:
+    if targets and compiled.enabled() and not free_surface.condition(prm).has_tail \
+            and not DiscreteProblem(prm, grid, options).compiled_newton_declined(x):
         from .compiled import newton as compiled_newton
 
         out = compiled_newton.refine(x, grid, targets, prm, options.tol, options.maxiter,
