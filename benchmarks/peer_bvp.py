@@ -23,11 +23,13 @@ max(0, x) is passed unsmoothed: solve_bvp converged on all six flows without
 smoothing (``kink_smoothing`` records the ε used; the runner tries ε = 1e-4
 and 1e-3 of the collisional pressure only if ε = 0 fails).  m_T* and ṁ* of a
 solve_bvp answer are Simpson sums of its cubic interpolant on 20001 points
-(outside the timing, as chutecli's functionals are).  A ``tol`` ladder
+(inside the timing, as chutecli's functionals are: both `run`s return them).  A ``tol`` ladder
 1e-1 … 1e-8 is run once; at each accuracy target the cheapest tol that meets
 it (chosen with the truth in hand, per flow) is timed.
 
-chutecli's configurations, from the same start, all with the same Newton:
+chutecli's configurations, from the same start, all with the same Newton and
+through :func:`chutecli.numerics.steady.refine` (the call ``chute solve`` makes for
+its refinements; with the kernels one compiled call per configuration):
 ``plain N`` (one uniform grid, N = 41 … 10241) and ``Richardson N`` (Newton on N
 and on 2N − 1, the pair extrapolated; what ``chute solve`` does with N = 321,
 after its 161-point solve), each with Newton tolerance 1e-10 (the default), 1e-8
