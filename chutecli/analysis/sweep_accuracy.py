@@ -22,10 +22,17 @@ matched with a point of the finer curve:
 
 The observed order log₂((q_c − q_n)/(q_n − q_f)), with q_c on the grid of
 (n + 1)/2 points, is checked at every event and jump and at every
-:data:`ORDER_CHECK_EVERY`-th curve point: outside :data:`ORDER_RANGE` the
-values are the fine grid's, not extrapolated, and the row says so
-(``extrapolated`` false).  The point's own locked fraction and regime are the
-n-point state's.
+:data:`ORDER_CHECK_EVERY`-th curve point, and there the error of the
+extrapolation R(n, 2n − 1) is estimated from R((n + 1)/2, n) (the next term
+of the expansion is h⁴, :data:`ROMBERG_ORDER`).  Where the order is outside
+:data:`ORDER_RANGE` or the estimate above :data:`REFINE_ESTIMATE`, the row is
+solved on a third grid of 4n − 3 points and, where n, 2n − 1 and 4n − 3 show
+the order (the same check), its values are Romberg's second step
+(:func:`romberg`: h² and h⁴ removed); where they do not, the values are the
+4n − 3-point grid's, not extrapolated, and the row says so (``extrapolated``
+false).  A row's ``grids`` names the grids its values come from ("161/321",
+"161/321/641", or one grid's N).  The point's own locked fraction and regime
+are the n-point state's.
 """
 
 from __future__ import annotations
@@ -49,6 +56,18 @@ ORDER_RANGE = (1.5, 3.0)
 
 #: The order is checked on every this-many-th curve point (and on every event and jump).
 ORDER_CHECK_EVERY = 8
+
+#: The order of the box scheme's next error term: the expansion is in even powers (a centred scheme; the
+#: cell moments keep it smooth as the lock point crosses nodes).  Measured on rough 19°, loose curve at
+#: H/d 44–60, where R(161, 321) is up to 2.0e-4 off the truth: its error is 14–19 times R(321, 641)'s
+#: (16 for h⁴, 8 for h³), and R(321, 641) + (R(321, 641) − R(161, 321))/15 is within 2e-6.
+ROMBERG_ORDER = 4
+
+#: A row is solved on the third grid (4n − 3 points) where the estimated error of R(n, 2n − 1),
+#: |R(n, 2n − 1) − R((n + 1)/2, n)|/(2^4 − 1) relative, exceeds this (or the order check fails):
+#: a fifth of the 1e-4 aimed at, as the estimate was up to 1.7× low where the (n + 1)/2-point grid is
+#: not yet in the asymptotic range (rough 19°, H/d 44–60: estimated 1.2e-4, off by 2.0e-4).
+REFINE_ESTIMATE = 2e-5
 
 #: Residual to which a curve point is re-converged on the finer and coarser grids, instead of
 #: numerics.tolerance: those values enter only the h² correction, and from the previous point's
@@ -211,6 +230,30 @@ def extrapolate(mid: dict, fine: dict, names=POINT_QUANTITIES) -> dict:
     return out
 
 
+def romberg(mid: dict, fine: dict, finest: dict, names=POINT_QUANTITIES) -> dict:
+    """Romberg's second step on grids whose cells halve twice: R₁ = R(q_n, q_f), R₂ = R(q_f, q_ff)
+    (:func:`extrapolate`, h² removed), q∞ ≈ R₂ + (R₂ − R₁)/(2^4 − 1) (h⁴ removed, :data:`ROMBERG_ORDER`).
+
+    ν̄ is moved with m_T*/(H/d) from the finest grid's, as in :func:`extrapolate`."""
+    r1, r2 = extrapolate(mid, fine, names), extrapolate(fine, finest, names)
+    out = {k: float(r2[k] + (r2[k] - r1[k]) / (2.0**ROMBERG_ORDER - 1.0)) for k in names}
+    if {"nu_mean", "m_T_star", "H_over_d"} <= set(names):
+        out["nu_mean"] = float(finest["nu_mean"] + out["m_T_star"] / out["H_over_d"]
+                               - finest["m_T_star"] / finest["H_over_d"])
+    return out
+
+
+def error_estimate(coarse: dict, mid: dict, fine: dict, names) -> float:
+    """The largest relative error of R(q_n, q_f) estimated as |R(q_n, q_f) − R(q_c, q_n)|/(2^4 − 1): what
+    Romberg's second step would change, if the next term of the expansion is h⁴."""
+    worst = 0.0
+    for k in names:
+        r_coarse = mid[k] + (mid[k] - coarse[k]) / (2.0**ORDER - 1.0)
+        r_fine = fine[k] + (fine[k] - mid[k]) / (2.0**ORDER - 1.0)
+        worst = max(worst, abs(r_fine - r_coarse) / (2.0**ROMBERG_ORDER - 1.0) / max(abs(r_fine), 1e-300))
+    return worst
+
+
 def _uniform_points(case, trace, grid_points=None):
     """n, the uniform point count the trace grid was made with (a clustered grid has its cluster on top)."""
     n = int(grid_points or case.numerics.grid_points)
@@ -226,26 +269,54 @@ def row_key(curve, s):
 
 
 class _Extrapolator:
-    """The three levels of one trace and the extrapolated values of its points, events and jumps."""
+    """The levels of one trace and the extrapolated values of its points, events and jumps."""
 
     def __init__(self, case, trace, trace_options=None, grid_points=None):
         n = _uniform_points(case, trace, grid_points)
         self.trace = trace
-        self.base = Level(case, trace.prm, n, n, trace_options)
-        self.fine = Level(case, trace.prm, n, 2 * n - 1, trace_options)
-        self.coarse = Level(case, trace.prm, n, (n + 1) // 2, trace_options)
-        self.fine_points = Level(case, trace.prm, n, 2 * n - 1, trace_options, POINT_TOL)
-        self.coarse_points = Level(case, trace.prm, n, (n + 1) // 2, trace_options, POINT_TOL)
+        self._make = lambda points, tol=None: Level(case, trace.prm, n, points, trace_options, tol)
+        self.base = self._make(n)
+        self.fine = self._make(2 * n - 1)
+        self.coarse = self._make((n + 1) // 2)
+        self.fine_points = self._make(2 * n - 1, POINT_TOL)
+        self.coarse_points = self._make((n + 1) // 2, POINT_TOL)
+        self._finest = {}
         self.counts = {"points": 0, "points_extrapolated": 0, "events": 0, "events_extrapolated": 0,
-                       "jumps": 0, "jumps_extrapolated": 0}
+                       "jumps": 0, "jumps_extrapolated": 0, "points_third_grid": 0, "events_third_grid": 0,
+                       "jumps_third_grid": 0}
         self.reasons = []
+
+    def finest(self, points=False):
+        """The third level, 4n − 3 points (to POINT_TOL for curve points), made when a row first needs it."""
+        if points not in self._finest:
+            self._finest[points] = self._make(4 * self.base.n_points - 3, POINT_TOL if points else None)
+        return self._finest[points]
 
     def grid_points(self):
         return [self.coarse.n_points, self.base.n_points, self.fine.n_points]
 
+    def grids(self, *levels):
+        """A row's ``grids``: the point counts its values come from, "161/321/641"."""
+        return "/".join(str(lv.n_points) for lv in levels)
+
+    def _judge(self, coarse, mid, fine, names):
+        """Whether R(mid, fine) is trusted: the order check against ``coarse`` passes and the estimated
+        error of the extrapolation is within REFINE_ESTIMATE (else the row gets the third grid)."""
+        return order_ok(coarse, mid, fine, names)[0] and error_estimate(coarse, mid, fine, names) <= REFINE_ESTIMATE
+
+    def _third(self, mid, fine, finest, names, what, checked=None):
+        """(values, extrapolated, grids) of a row solved on the third grid too; the order is checked
+        on ``checked`` (default ``names``)."""
+        ff = self.finest()
+        if order_ok(mid, fine, finest, checked or names)[0]:
+            return romberg(mid, fine, finest, names), True, self.grids(self.base, self.fine, ff)
+        self.reasons.append(f"{what}: observed order outside {ORDER_RANGE} on {self.grids(self.base, self.fine, ff)} "
+                            f"points (values of N = {ff.n_points})")
+        return dict(finest), False, self.grids(ff)
+
     # --- curve points ------------------------------------------------------
     def curve(self, k, curve):
-        """{key: (values, extrapolated)} for every point of one curve."""
+        """{key: (values, extrapolated, grids)} for every point of one curve."""
         grid = self.trace.grid
         rows, shift = [], None
         for i, pt in enumerate(curve.points):
@@ -263,59 +334,76 @@ class _Extrapolator:
             check = None
             if i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
                 c = coarse_level.carried(pt, grid)
-                check = False if c is None else order_ok(coarse_level.quantities(c[0], c[1]), mid, fine,
-                                                         POINT_QUANTITIES)[0]
+                check = False if c is None else self._judge(coarse_level.quantities(c[0], c[1]), mid, fine,
+                                                            POINT_QUANTITIES)
             rows.append((pt, mid, fine, check))
-        # a point between two order checks is trusted only if both pass
+        # a point between two checks is trusted only if both pass; the others get the third grid
         checks = [i for i, r in enumerate(rows) if r[3] is not None]
-        out = {}
+        out, shift, previous = {}, None, None
         for i, (pt, mid, fine, check) in enumerate(rows):
             self.counts["points"] += 1
+            where = f"curve {k}, H/d {mid['H_over_d']:.6g}"
             if fine is None:
-                out[row_key(k, pt.s)] = (mid, False)
-                self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: no state on the {self.fine.n_points}-point "
+                out[row_key(k, pt.s)] = (mid, False, self.grids(self.base))
+                self.reasons.append(f"{where}: no state on the {self.fine.n_points}-point "
                                     f"grid close by (values of N = {self.base.n_points})")
                 continue
             before = max((j for j in checks if j <= i), default=None)
             after = min((j for j in checks if j >= i), default=None)
-            trusted = all(rows[j][3] for j in (before, after) if j is not None)
-            if trusted:
-                out[row_key(k, pt.s)] = (extrapolate(mid, fine), True)
+            if all(rows[j][3] for j in (before, after) if j is not None):
+                out[row_key(k, pt.s)] = (extrapolate(mid, fine), True, self.grids(self.base, self.fine))
                 self.counts["points_extrapolated"] += 1
-            else:
-                out[row_key(k, pt.s)] = (fine, False)
-                if check is False:
-                    self.reasons.append(f"curve {k}, H/d {mid['H_over_d']:.6g}: observed order outside "
-                                        f"{ORDER_RANGE} (values of N = {self.fine.n_points})")
+                continue
+            ff = self.finest(points=True)
+            self.counts["points_third_grid"] += 1
+            from_previous = shift if previous == i - 1 else None
+            r = ff.carried(pt, grid, shift=from_previous)
+            if r is None and from_previous is not None:
+                r = ff.carried(pt, grid)
+            if r is None:
+                shift = None
+                out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
+                self.reasons.append(f"{where}: no state on the {ff.n_points}-point grid close by "
+                                    f"(values of N = {self.fine.n_points})")
+                continue
+            shift, previous = (r[0] - carry(pt.x, grid, ff.grid), r[1] - pt.p), i
+            row = self._third(mid, fine, ff.quantities(r[0], r[1]), POINT_QUANTITIES, where)
+            out[row_key(k, pt.s)] = row
+            self.counts["points_extrapolated"] += row[1]
         return out
 
     # --- events -----------------------------------------------------------
-    def _event_levels(self, pt, name):
-        """The event ``name`` near traced point ``pt`` located on the coarse and fine levels:
-        (coarse Point or None, fine Point or None)."""
-        out = []
-        for level in (self.coarse, self.fine):
-            q = level.carried(pt, self.trace.grid, with_tangent=True)
-            out.append(None if q is None else level.located(q, name))
-        return out
+    def _locate(self, level, pt, name):
+        q = level.carried(pt, self.trace.grid, with_tangent=True)
+        return None if q is None else level.located(q, name)
 
     def event(self, k, ev):
-        """(values, extrapolated, (coarse, fine) located Points) of one located event of curve k."""
+        """(values, extrapolated, grids, located Points {level: Point}) of one located event of curve k."""
         self.counts["events"] += 1
         mid = self.base.quantities(ev.point.x, ev.point.p)
-        c, f = self._event_levels(ev.point, ev.name)
+        c, f = self._locate(self.coarse, ev.point, ev.name), self._locate(self.fine, ev.point, ev.name)
+        located = {"coarse": c, "fine": f, "name": ev.name}
         what = f"curve {k}: the {ev.name} {ev.kind} at H/d {mid['H_over_d']:.6g}"
         if f is None:
             self.reasons.append(f"{what} was not found on the {self.fine.n_points}-point grid "
                                 f"(values of N = {self.base.n_points})")
-            return mid, False, (c, f)
+            return mid, False, self.grids(self.base), located
+        names = POINT_QUANTITIES[:3]
         fine = self.fine.quantities(f.x, f.p)
-        if c is None or not order_ok(self.coarse.quantities(c.x, c.p), mid, fine, POINT_QUANTITIES[:3])[0]:
-            self.reasons.append(f"{what}: observed order outside {ORDER_RANGE} or no fold on the "
-                                f"{self.coarse.n_points}-point grid (values of N = {self.fine.n_points})")
-            return fine, False, (c, f)
-        self.counts["events_extrapolated"] += 1
-        return extrapolate(mid, fine), True, (c, f)
+        if c is not None and self._judge(self.coarse.quantities(c.x, c.p), mid, fine, names):
+            self.counts["events_extrapolated"] += 1
+            return extrapolate(mid, fine), True, self.grids(self.base, self.fine), located
+        self.counts["events_third_grid"] += 1
+        ff = self._locate(self.finest(), ev.point, ev.name)
+        located["finest"] = ff
+        if ff is None:
+            self.reasons.append(f"{what} was not found on the {self.finest().n_points}-point grid "
+                                f"(values of N = {self.fine.n_points})")
+            return fine, False, self.grids(self.fine), located
+        values, ok, grids = self._third(mid, fine, self.finest().quantities(ff.x, ff.p), POINT_QUANTITIES, what,
+                                        names)
+        self.counts["events_extrapolated"] += ok
+        return values, ok, grids, located
 
     # --- jumps ------------------------------------------------------------
     def _at_feed(self, level, pt, target):
@@ -332,21 +420,54 @@ class _Extrapolator:
         return (q["m_T_star"] + dq * pt.slopes["holdup"] * per_flow,
                 q["H_over_d"] * float(np.exp(dq * pt.slopes["parameter"] * per_flow)))
 
+    def _located_at_feed(self, level, pt, target):
+        """(m_T*, H/d) on ``level``'s curve where ṁ* = ``target``, located there from the trace-grid point ``pt``."""
+        if level is self.base:
+            return self._at_feed(level, pt, target)
+        q = level.carried(pt, self.trace.grid, with_tangent=True)
+        q = None if q is None else level.located(q, "flow_rate", target)
+        return None if q is None else (q.values["holdup"], float(np.exp(q.p)))
+
+    def _jump_values(self, level, origin, landing, near, targets, exact=False):
+        """A jump's numbers on ``level`` from its fold ``origin`` located there, or None.  The landing
+        and overshoot states are moved to ``level``'s own feed by the trace grid's slopes, or with
+        ``exact`` located there (near a fold of the branch landed on the linear move is poor: rough
+        19°, ṁ* 332.8, H/d 44.1 → 44.0).  ``dm_beyond`` = m_T*_overshoot − m_T*, the front speed's
+        denominator, is a quantity of its own: its relative error is the front speed's, which can be
+        many times that of either hold-up."""
+        q0 = origin.values["flow_rate"]
+        v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
+        at_feed = self._located_at_feed if exact else self._at_feed
+        if landing is not None:
+            states = [at_feed(level, pt, target) for pt, target in zip(landing, targets(q0)) if pt is not None]
+            if any(st is None for st in states):
+                return None
+            v.update(m_T_star_to=states[0][0], H_over_d_to=states[0][1])
+            if len(states) == 2:
+                v["m_T_star_beyond"] = states[1][0]
+                v["dm_beyond"] = states[1][0] - v["m_T_star_from"]
+        elif near is not None:
+            return None
+        return v
+
     def jump(self, row, start, branches, overshoot):
         """The jump ``row`` (analysed on N points) recomputed on each level and extrapolated.
 
-        ``start``: (N-point event Point, (coarse, fine) located Points) of the fold it starts from.
+        ``start``: (N-point event Point, {level: located Point}) of the fold it starts from.
         On each level: the fold's ṁ*, m_T*, H/d; the state with the same ṁ* on the branch it lands
         on; the one at the overshoot feed ṁ*(1 ± overshoot) there, for the front speed
-        (ṁ*_overshoot − ṁ*)/(m_T*_overshoot − m_T*).  Returns the updated row.
+        (ṁ*_overshoot − ṁ*)/(m_T*_overshoot − m_T*).  Where the order check against the coarse grid
+        or the error estimate fails, also on the third grid (:meth:`_third`).  Returns the updated row.
         """
         self.counts["jumps"] += 1
         out = dict(row)
-        ev_pt, (c_from, f_from) = start
+        ev_pt, located = start
+        c_from, f_from = located["coarse"], located["fine"]
         sign = 1.0 if row["kind"] == "feed increase" else -1.0
+        what = f"jump at mdot* {row['mdot_star']:.6g}"
         if c_from is None or f_from is None:
-            out["extrapolated"] = False
-            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: its fold was not found on every grid")
+            out.update(extrapolated=False, grids=self.grids(self.base))
+            self.reasons.append(f"{what}: its fold was not found on every grid")
             return out
         to_branch = None if row["branch_to"] < 0 else branches[row["branch_to"]]
         near = None
@@ -356,7 +477,7 @@ class _Extrapolator:
         targets = lambda q0: (q0, q0 * (1.0 + sign * overshoot))
         landing = None
         if near is not None:
-            # on the trace grid, located exactly; on the other two, carried there at the fixed depth
+            # on the trace grid, located exactly; on the others, carried there at the fixed depth
             # or on the normal plane (as a curve point) and moved along the curve to that grid's own
             # feed by the trace grid's slopes: the move is O(h²), so its linearisation error O(h⁴)
             to = self.base.located(near, "flow_rate", ev_pt.values["flow_rate"])
@@ -365,42 +486,36 @@ class _Extrapolator:
             beyond = None if (to is None or not speed) else self.base.located(to, "flow_rate",
                                                                               targets(ev_pt.values["flow_rate"])[1])
             landing = None if to is None or (speed and beyond is None) else (to, beyond)
-        per_level = []
-        for level, origin in ((self.coarse_points, c_from), (self.base, ev_pt), (self.fine_points, f_from)):
-            q0 = origin.values["flow_rate"]
-            v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
-            if landing is not None:
-                states = [self._at_feed(level, pt, target) for pt, target in zip(landing, targets(q0))
-                          if pt is not None]
-                if any(st is None for st in states):
-                    per_level = None
-                    break
-                v.update(m_T_star_to=states[0][0], H_over_d_to=states[0][1])
-                if len(states) == 2:
-                    v["m_T_star_beyond"] = states[1][0]
-            elif near is not None:
-                per_level = None
-                break
-            per_level.append(v)
-        if per_level is None:
-            out["extrapolated"] = False
-            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: its landing state was not found on every grid")
+        per_level = [self._jump_values(level, origin, landing, near, targets, exact=True)
+                     for level, origin in ((self.coarse, c_from), (self.base, ev_pt), (self.fine, f_from))]
+        if any(v is None for v in per_level):
+            out.update(extrapolated=False, grids=self.grids(self.base))
+            self.reasons.append(f"{what}: its landing state was not found on every grid")
             return out
         names = tuple(per_level[0])
-        ok, _ = order_ok(*per_level, names)
-        best = extrapolate(per_level[1], per_level[2], names) if ok else per_level[2]
-        out.update({k: best[k] for k in names if k != "m_T_star_beyond"})
+        if self._judge(*per_level, names):
+            best, ok, grids = extrapolate(per_level[1], per_level[2], names), True, self.grids(self.base, self.fine)
+        else:
+            self.counts["jumps_third_grid"] += 1
+            if "finest" not in located:  # its fold was extrapolated from two grids
+                located["finest"] = self._locate(self.finest(), ev_pt, located["name"])
+            ff_from = located["finest"]
+            # the landing states located exactly on the finer grids, not moved linearly
+            exact = [None if origin is None else self._jump_values(level, origin, landing, near, targets, exact=True)
+                     for level, origin in ((self.fine, f_from), (self.finest(), ff_from))]
+            if any(v is None for v in exact):
+                best, ok, grids = per_level[2], False, self.grids(self.fine)
+                self.reasons.append(f"{what}: not found on the {self.finest().n_points}-point grid "
+                                    f"(values of N = {self.fine.n_points})")
+            else:
+                best, ok, grids = self._third(per_level[1], *exact, names, what)
+        out.update({k: best[k] for k in names if k not in ("m_T_star_beyond", "dm_beyond")})
         if near is not None:
             out["depth_ratio"] = best["H_over_d_to"] / best["H_over_d_from"]
-            if "m_T_star_beyond" in best:
-                out["front_speed"] = (sign * overshoot * best["mdot_star"]
-                                      / (best["m_T_star_beyond"] - best["m_T_star_from"]))
-        out["extrapolated"] = bool(ok)
-        if ok:
-            self.counts["jumps_extrapolated"] += 1
-        else:
-            self.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: observed order outside {ORDER_RANGE} "
-                                f"(values of N = {self.fine.n_points})")
+            if "dm_beyond" in best:
+                out["front_speed"] = sign * overshoot * best["mdot_star"] / best["dm_beyond"]
+        out.update(extrapolated=bool(ok), grids=grids)
+        self.counts["jumps_extrapolated"] += bool(ok)
         return out
 
 
@@ -432,23 +547,23 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid
     for k, c in enumerate(trace.curves):
         for e in c.events:
             row = dict(next(rows))
-            values, ok, located = ex.event(k, e)
+            values, ok, grids, located = ex.event(k, e)
             row.update(H_over_d=values["H_over_d"], m_T_star=values["m_T_star"], mdot_star=values["mdot_star"],
-                       extrapolated=ok)
+                       extrapolated=ok, grids=grids)
             event_rows.append(row)
-            corrected[row_key(k, e.point.s)] = (values, ok)  # its row in curves.csv: the located event itself
+            corrected[row_key(k, e.point.s)] = (values, ok, grids)  # its row in curves.csv: the located event itself
             starts[(e.point.values["flow_rate"], e.point.values["holdup"])] = (e.point, located)
     point_rows = []
     for row in result.points:
-        values, ok = corrected[row_key(row["curve"], row["s"])]
-        point_rows.append({**row, **{q: values[q] for q in POINT_QUANTITIES}, "extrapolated": ok})
+        values, ok, grids = corrected[row_key(row["curve"], row["s"])]
+        point_rows.append({**row, **{q: values[q] for q in POINT_QUANTITIES}, "extrapolated": ok, "grids": grids})
     branches = split_branches(trace.curves)
     by_index = {b.index: b for b in branches}
     jump_rows = []
     for row in result.jumps:
         start = starts.get((row["mdot_star"], row["m_T_star_from"]))
         if start is None:
-            jump_rows.append({**row, "extrapolated": False})
+            jump_rows.append({**row, "extrapolated": False, "grids": ex.grids(ex.base)})
             ex.reasons.append(f"jump at mdot* {row['mdot_star']:.6g}: not from a located event")
             continue
         jump_rows.append(ex.jump(row, start, by_index, overshoot))
@@ -463,8 +578,12 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid
                             "mdot_star_max": max(q), "H_over_d_min": min(A), "H_over_d_max": max(A)})
     accuracy = {
         "method": ("Richardson extrapolation, second order, from the trace grid and the grid with every cell halved; "
-                   "observed order checked against the grid with every cell doubled"),
+                   "observed order checked against the grid with every cell doubled, and the extrapolation's error "
+                   f"estimated from it; rows failing either ({REFINE_ESTIMATE:g} relative) solved on the grid with "
+                   "every cell quartered too and Romberg-extrapolated (h² and h⁴ removed) where those three grids "
+                   "show the order (a row's grids column)"),
         "grid_points": ex.grid_points(),
+        "third_grid_points": 4 * ex.base.n_points - 3,
         **ex.counts,
         "not_extrapolated": ex.reasons,
     }
