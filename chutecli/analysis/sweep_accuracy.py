@@ -315,6 +315,20 @@ class _Extrapolator:
         return dict(finest), False, self.grids(ff)
 
     # --- curve points ------------------------------------------------------
+    def _carried(self, level, pt, shifts):
+        """``pt`` re-converged on ``level`` from the first start that converges, (x, p, iterations) or None:
+        the carried point + each shift of ``shifts`` in turn (None: the carried point itself).  Newton
+        from the carried point alone can cycle where the asymptotic surface's tail is resolved on the
+        clustered grid (smooth 16°, H/d 25–30: a 2-cycle of residuals 0.2, 3.7), from a nearby point's
+        shift it converges."""
+        for i, shift in enumerate(shifts):
+            if any(shift is s for s in shifts[:i]):
+                continue  # tried already
+            r = level.carried(pt, self.trace.grid, shift=shift)
+            if r is not None:
+                return r
+        return None
+
     def curve(self, k, curve):
         """{key: (values, extrapolated, grids)} for every point of one curve."""
         grid = self.trace.grid
@@ -322,12 +336,10 @@ class _Extrapolator:
         for i, pt in enumerate(curve.points):
             mid = self.base.quantities(pt.x, pt.p)
             fine_level, coarse_level = self.fine_points, self.coarse_points
-            r = fine_level.carried(pt, grid, shift=shift)
-            if r is None and shift is not None:
-                r = fine_level.carried(pt, grid)
+            # the last shift that converged, kept across a failure (the shift changes slowly along a curve)
+            r = self._carried(fine_level, pt, [shift, None])
             if r is None:
-                rows.append((pt, mid, None, None))
-                shift = None
+                rows.append((pt, mid, None, None, None))
                 continue
             shift = (r[0] - carry(pt.x, grid, fine_level.grid), r[1] - pt.p)
             fine = fine_level.quantities(r[0], r[1])
@@ -336,11 +348,11 @@ class _Extrapolator:
                 c = coarse_level.carried(pt, grid)
                 check = False if c is None else self._judge(coarse_level.quantities(c[0], c[1]), mid, fine,
                                                             POINT_QUANTITIES)
-            rows.append((pt, mid, fine, check))
+            rows.append((pt, mid, fine, check, r))
         # a point between two checks is trusted only if both pass; the others get the third grid
         checks = [i for i, r in enumerate(rows) if r[3] is not None]
-        out, shift, previous = {}, None, None
-        for i, (pt, mid, fine, check) in enumerate(rows):
+        out, shift = {}, None
+        for i, (pt, mid, fine, check, r_fine) in enumerate(rows):
             self.counts["points"] += 1
             where = f"curve {k}, H/d {mid['H_over_d']:.6g}"
             if fine is None:
@@ -356,17 +368,16 @@ class _Extrapolator:
                 continue
             ff = self.finest(points=True)
             self.counts["points_third_grid"] += 1
-            from_previous = shift if previous == i - 1 else None
-            r = ff.carried(pt, grid, shift=from_previous)
-            if r is None and from_previous is not None:
-                r = ff.carried(pt, grid)
+            x0 = carry(pt.x, grid, ff.grid)
+            # from the last point's shift on this grid, from the (2n − 1)-point state, from the carried point
+            from_fine = (carry(r_fine[0], self.fine.grid, ff.grid) - x0, r_fine[1] - pt.p)
+            r = self._carried(ff, pt, [shift, from_fine, None])
             if r is None:
-                shift = None
                 out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
                 self.reasons.append(f"{where}: no state on the {ff.n_points}-point grid close by "
                                     f"(values of N = {self.fine.n_points})")
                 continue
-            shift, previous = (r[0] - carry(pt.x, grid, ff.grid), r[1] - pt.p), i
+            shift = (r[0] - x0, r[1] - pt.p)
             row = self._third(mid, fine, ff.quantities(r[0], r[1]), POINT_QUANTITIES, where)
             out[row_key(k, pt.s)] = row
             self.counts["points_extrapolated"] += row[1]
