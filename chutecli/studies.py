@@ -66,8 +66,9 @@ class Study:
         for section in ("output", "sweep", "flow", "name", "description", "parallel"):
             d.pop(section, None)
         # "rows": 2 since the rows follow numerics.richardson (extrapolated by default): rows of a folder written
-        # before, the trace grid's own values, are not mixed with them on --resume
-        key = json.dumps({"case": d, "hd": list(self.H_over_d_range), "n": self.grid_points, "rows": 2},
+        # before, the trace grid's own values, are not mixed with them on --resume; 3 since rows failing the order
+        # check are Romberg-extrapolated on a third grid (folds and jumps gain grids)
+        key = json.dumps({"case": d, "hd": list(self.H_over_d_range), "n": self.grid_points, "rows": 3},
                          sort_keys=True, default=str)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 

@@ -162,12 +162,17 @@ def _accuracy_line(results) -> str:
         return (f"accuracy: every number is the trace grid's own (N = {n}, numerics.richardson = false): "
                 f"~0.2 % off, ~2 % on thick blocks")
     grids = acc[0]["grid_points"]
-    counts = {k: sum(a[k] for a in acc) for k in ("points", "points_extrapolated", "events", "events_extrapolated",
-                                                  "jumps", "jumps_extrapolated")}
+    counts = {k: sum(a.get(k, 0) for a in acc) for k in ("points", "points_extrapolated", "events",
+                                                         "events_extrapolated", "jumps", "jumps_extrapolated",
+                                                         "points_third_grid", "events_third_grid", "jumps_third_grid")}
     line = (f"accuracy: curve points, folds/extrema and jumps Richardson-extrapolated from N = {grids[1]} and "
             f"{grids[2]} (order checked against {grids[0]}): {counts['points_extrapolated']} of {counts['points']} "
             f"points, {counts['events_extrapolated']} of {counts['events']} events, {counts['jumps_extrapolated']} "
             f"of {counts['jumps']} jumps")
+    third = [counts[f"{k}_third_grid"] for k in ("points", "events", "jumps")]
+    if any(third):
+        line += (f"; {third[0]} points, {third[1]} events, {third[2]} jumps also on N = "
+                 f"{acc[0]['third_grid_points']} (Romberg; the grids column)")
     missed = sum(len(a["not_extrapolated"]) for a in acc)
     if missed:
         line += "; the rest are not extrapolated (extrapolated = False in the CSVs; why: sweep.json accuracy)"

@@ -14,9 +14,9 @@ from .._version import __version__
 from .files import staged_directory, to_json, write_atomic
 
 CURVE_COLUMNS = ["theta_deg", "branch", "s", "H_over_d", "m_T_star", "mdot_star", "nu_mean", "u_slip_star",
-                 "locked_fraction", "regime", "stable", "curve", "point", "extrapolated"]
+                 "locked_fraction", "regime", "stable", "curve", "point", "extrapolated", "grids"]
 JUMP_COLUMNS = ["theta_deg", "kind", "mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to",
-                "front_speed", "depth_ratio", "overshoot", "branch_from", "branch_to", "extrapolated"]
+                "front_speed", "depth_ratio", "overshoot", "branch_from", "branch_to", "extrapolated", "grids"]
 
 COLUMN_NOTES = {
     "curves.csv": {
@@ -34,10 +34,15 @@ COLUMN_NOTES = {
         "curve": "index of the connected traced curve the point lies on",
         "point": "regular | start (a seed) | event:<name> (located extremum) | boundary (H/d range end)",
         "extrapolated": "True: H_over_d, m_T_star, mdot_star, nu_mean, u_slip_star are Richardson-extrapolated "
-                        "from the trace grid and the grid with every cell halved (numerics.richardson; an event "
-                        "point is the event located on each grid); False: that finer grid's values (observed "
-                        "order out of range, see sweep.json accuracy); empty: the trace grid's own values "
-                        "(numerics.richardson = false). locked_fraction and regime are the trace grid's",
+                        "from the trace grid and the grid with every cell halved, or (grids with three counts) "
+                        "Romberg-extrapolated from those and the grid with every cell quartered "
+                        "(numerics.richardson; an event point is the event located on each grid); False: one "
+                        "finer grid's values, named in grids (observed order out of range, see sweep.json "
+                        "accuracy); empty: the trace grid's own values (numerics.richardson = false). "
+                        "locked_fraction and regime are the trace grid's",
+        "grids": "the point counts of the grids the values come from: 161/321 (Richardson), 161/321/641 "
+                 "(Romberg, where the order check against 81 points or the error estimate failed), one count "
+                 "(that grid's own values, extrapolated False); empty: the trace grid's (numerics.richardson = false)",
     },
     "jumps.csv": {
         "kind": "feed increase (past the largest feed a stable branch carries, at its high-m_T* end) or feed "
@@ -51,9 +56,11 @@ COLUMN_NOTES = {
                        "c -> 0 as the overshoot -> 0",
         "depth_ratio": "H_to / H_from", "overshoot": "relative feed overshoot used for front_speed",
         "branch_from": "branch that ends", "branch_to": "branch jumped to (-1: no stable state at this feed found)",
-        "extrapolated": "True: every number Richardson-extrapolated (the fold, the landing state and the overshoot "
-                        "state recomputed on the grid with every cell halved); False: that finer grid's (see "
-                        "sweep.json accuracy); empty: the trace grid's own (numerics.richardson = false)",
+        "extrapolated": "True: every number Richardson- (or, grids with three counts, Romberg-) extrapolated (the "
+                        "fold, the landing state and the overshoot state recomputed on each grid); False: the one "
+                        "grid's named in grids (see sweep.json accuracy); empty: the trace grid's own "
+                        "(numerics.richardson = false)",
+        "grids": "as in curves.csv: the point counts of the grids the numbers come from",
     },
 }
 
@@ -66,8 +73,9 @@ def fingerprint(case, theta_deg, H_over_d_range, grid_points, overshoot) -> str:
     key = json.dumps({"case": d, "theta": float(theta_deg), "hd": [float(v) for v in H_over_d_range],
                       "n": int(grid_points), "overshoot": float(overshoot), "version": __version__,
                       # 2: rows Richardson-extrapolated under numerics.richardson (issue 15); older checkpoints
-                      # of the same version hold the trace grid's own values
-                      "rows": 2},
+                      # of the same version hold the trace grid's own values; 3: rows failing the order check
+                      # Romberg-extrapolated on a third grid, and the grids column
+                      "rows": 3},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 

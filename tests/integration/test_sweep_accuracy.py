@@ -14,6 +14,14 @@ the 1e-4 asserted.
 In the session that made this the default (smooth 16°, H/d 5–15): the
 N = 161 values were up to 2.9e-3 off (front speed; 5e-4 for ṁ* at the folds),
 the extrapolated ones ≤ 8e-6 (points), ≤ 3e-7 (events), ≤ 7e-6 (jumps).
+
+Rows whose order check against 81 points fails, or whose extrapolation's
+estimated error is above 2e-5, are solved on 641 points too and Romberg-
+extrapolated (``grids`` "161/321/641").  Rough 19°, H/d 1–60, before that:
+2 of 119 sampled points up to 2.0e-4 off, extrapolated jumps up to 4.6e-4
+(front speed, and a landing state moved linearly near a fold), 102 points,
+1 event, 2 jumps flagged (up to 1.9e-3 off); after: ≤ 3.8e-5 / 1.3e-5 / 5.6e-5,
+none flagged.
 """
 
 from __future__ import annotations
@@ -74,6 +82,11 @@ def errors(base, theta, hd, overrides=(), point_indices=None):
     out = {}
     worst_plain = worst = 0.0
     assert truth["points"]
+    for rx in result.points + result.events + result.jumps:
+        # the grids a row's values come from: two or three for an extrapolated row, one otherwise
+        counts = [int(g) for g in rx["grids"].split("/")]
+        assert len(counts) in ((2, 3) if rx["extrapolated"] else (1,)), rx
+        assert counts == [(case.numerics.grid_points - 1) * 2**j + 1 for j in range(len(counts))] or len(counts) == 1
     for rp, rx in zip(plain.points, result.points):
         key = sa.row_key(rp["curve"], rp["s"])
         if key not in truth["points"] or rp["point"].startswith("event:"):
@@ -160,24 +173,46 @@ def test_order_check_rejects_a_wrong_order_and_passes_round_off():
     assert sa.extrapolate({"q": 1.0}, {"q": 0.75}, ["q"])["q"] == pytest.approx(2.0 / 3.0)
 
 
-#: Rows the sweep does not extrapolate (its order check against 81 points fails; they carry the
-#: 321-point values and extrapolated = False), known and not fixed, as (points, events, jumps):
-#: smooth 17°, the feed-decrease jump at mdot* 707.74 from the fold of one branch to a state ~1e-5
-#: in m_T* from the fold of the branch it lands on (a cusp, H/d 48.3 → 48.4), 1.5e-3 off the truth
-#: (2e-3 for the depth ratio); rough 19° (1199 points on 7 curves): points at H/d 45–60 near H/d
-#: turning points, where the 81-point grid gives orders of 2.4–3.2, negative or sign changes
-#: (corrections ~1e-4), one ṁ* minimum and two jumps; smooth 16° under the asymptotic surface
-#: (clustered grids), H/d 5–30: 37 points at H/d ~25–30.
-NOT_EXTRAPOLATED = {("smooth", 17.0, ()): (0, 0, 1), ("rough", 19.0, ()): (102, 1, 2),
-                    ("smooth", 16.0, ("model.free_surface=asymptotic",)): (37, 0, 0)}
+def _expansion(a, b, h=(2.0, 1.0, 0.5), exact=1.0):
+    """q(h) = q∞ + a h² + b h⁴ on three grids whose cells halve (coarse, mid, fine)."""
+    return [{"q": exact + a * x**2 + b * x**4} for x in h]
+
+
+def test_romberg_removes_the_h2_and_h4_terms():
+    # the second step's weight 1/15: exact for q∞ + a h² + b h⁴ (evaluated by hand: h = 1, ½, ¼)
+    mid, fine, finest = _expansion(0.3, -0.2, h=(1.0, 0.5, 0.25))
+    assert sa.romberg(mid, fine, finest, ["q"])["q"] == pytest.approx(1.0, abs=1e-14)
+    # one step leaves −b h⁴/4 (h of the mid grid): R = q_f + (q_f − q_n)/3
+    assert sa.extrapolate(mid, fine, ["q"])["q"] - 1.0 == pytest.approx(0.2 / 4, rel=1e-12)
+    # nu_mean follows m_T*/(H/d), as extrapolate does
+    lv = [{"H_over_d": 10.0 + e, "m_T_star": 5.0 + 2 * e, "nu_mean": 0.5 + 0.1 * e} for e in (4e-3, 1e-3, 2.5e-4)]
+    out = sa.romberg(*lv, ["H_over_d", "m_T_star", "nu_mean"])
+    assert out["nu_mean"] == pytest.approx(lv[2]["nu_mean"] + out["m_T_star"] / out["H_over_d"]
+                                           - lv[2]["m_T_star"] / lv[2]["H_over_d"], rel=1e-14)
+
+
+def test_error_estimate_is_the_h4_error_of_one_richardson_step():
+    # q∞ + a h² + b h⁴: R(mid, fine) − q∞ = −b h⁴/4 and R(coarse, mid) − q∞ = −4 b h⁴ (h the mid grid's),
+    # so |R(mid, fine) − R(coarse, mid)|/15 is exactly the error of R(mid, fine)
+    coarse, mid, fine = _expansion(0.3, 0.02)
+    r = sa.extrapolate(mid, fine, ["q"])["q"]
+    assert sa.error_estimate(coarse, mid, fine, ["q"]) == pytest.approx(abs(r - 1.0) / abs(r), rel=1e-10)
+    assert sa.error_estimate(*_expansion(0.3, 0.0), ["q"]) <= 1e-15  # pure h²: nothing left
+
+
+#: Rows the sweep does not extrapolate, known and not fixed, as (points, events, jumps): smooth 16° under the
+#: asymptotic surface (clustered grids), H/d 5–30: at H/d 27.4 and 28.9 no state on 321 points, at H/d 29.1,
+#: 29.2 and 29.8 none on 641 (Newton cycles from every start tried, Extrapolator._carried); they carry one finer
+#: grid's values, flagged.  Every row that failed the order check against 81 points before (rough 19°: 102 points,
+#: 1 event, 2 jumps; smooth 17°: the jump at mdot* 707.7 near a cusp; the asymptotic surface: 37 points) is now
+#: Romberg-extrapolated from 161/321/641.
+NOT_EXTRAPOLATED = {("smooth", 16.0, ("model.free_surface=asymptotic",)): (5, 0, 0)}
 
 BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0), ()) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
 OTHERS = [
-    # known shortfall, not fixed: on the separate loose curve at H/d 44–60 the 161-point values are
-    # ~8e-3 off and the extrapolation from 161/321 leaves up to 2.0e-4 (2 of 119 sampled points
-    # above 1e-4; its h³ term is large there): strict, so that it reports when fixed
-    pytest.param("rough", 19.0, (1.0, 60.0), (), marks=pytest.mark.xfail(
-        strict=True, reason="rough 19°, loose curve at H/d 44-60: up to 2.0e-4 after extrapolation")),
+    # on the separate loose curve at H/d 44–60 the 161-point values are ~8e-3 off and R(161, 321) up to
+    # 2.0e-4 (its h⁴ term is large there): those rows are Romberg-extrapolated from 161/321/641 (≤ 7e-6)
+    ("rough", 19.0, (1.0, 60.0), ()),
     ("smooth", 16.0, (5.0, 30.0), ("model.free_surface=asymptotic",)),
 ]
 
