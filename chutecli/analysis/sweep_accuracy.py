@@ -91,6 +91,10 @@ ORDER_NOISE = 1e-9
 #: A level g = target is located to |g − target| ≤ this × |target| (far below the 1e-4 aimed at).
 LEVEL_TOL = 1e-12
 
+#: The same for a jump's landing and overshoot states on the grids other than the trace grid: they enter
+#: only differences between grids (≥ 1e-6 relative), and one Newton step fewer halves what locating costs.
+JUMP_LEVEL_TOL = 1e-10
+
 #: The quantities extrapolated at a curve point (CSV column → value on a level).
 POINT_QUANTITIES = ("H_over_d", "m_T_star", "mdot_star", "u_slip_star", "nu_mean")
 
@@ -142,7 +146,7 @@ class Level:
             return x, p, its
         return self.cont.point(x, p, *self.cont.tangent(x, p, t0), pt.s, its)
 
-    def located(self, pt, name, target=None, tol=1e-9):
+    def located(self, pt, name, target=None, tol=1e-9, level_tol=None):
         """From ``pt`` (a Point of this level's curve), the nearby point where dg/ds = 0 (``target``
         None: the extremum of functional g = ``name``, a fold if g = p) or where g = ``target``.
 
@@ -156,7 +160,7 @@ class Level:
         f0 = fn(pt)
         if f0 == 0.0:
             return pt
-        ftol = 0.0 if target is None else LEVEL_TOL * abs(target)
+        ftol = 0.0 if target is None else (LEVEL_TOL if level_tol is None else level_tol) * abs(target)
         if target is not None and pt.slopes[name] != 0.0:
             # Newton in arclength along the curve: g is monotone on a branch
             q = pt
@@ -436,7 +440,7 @@ class _Extrapolator:
         if level is self.base:
             return self._at_feed(level, pt, target)
         q = level.carried(pt, self.trace.grid, with_tangent=True)
-        q = None if q is None else level.located(q, "flow_rate", target)
+        q = None if q is None else level.located(q, "flow_rate", target, level_tol=JUMP_LEVEL_TOL)
         return None if q is None else (q.values["holdup"], float(np.exp(q.p)))
 
     def _jump_values(self, level, origin, landing, near, targets, exact=False):
@@ -511,15 +515,14 @@ class _Extrapolator:
             if "finest" not in located:  # its fold was extrapolated from two grids
                 located["finest"] = self._locate(self.finest(), ev_pt, located["name"])
             ff_from = located["finest"]
-            # the landing states located exactly on the finer grids, not moved linearly
-            exact = [None if origin is None else self._jump_values(level, origin, landing, near, targets, exact=True)
-                     for level, origin in ((self.fine, f_from), (self.finest(), ff_from))]
-            if any(v is None for v in exact):
+            v = None if ff_from is None else self._jump_values(self.finest(), ff_from, landing, near, targets,
+                                                                exact=True)
+            if v is None:
                 best, ok, grids = per_level[2], False, self.grids(self.fine)
                 self.reasons.append(f"{what}: not found on the {self.finest().n_points}-point grid "
                                     f"(values of N = {self.fine.n_points})")
             else:
-                best, ok, grids = self._third(per_level[1], *exact, names, what)
+                best, ok, grids = self._third(per_level[1], per_level[2], v, names, what)
         out.update({k: best[k] for k in names if k not in ("m_T_star_beyond", "dm_beyond")})
         if near is not None:
             out["depth_ratio"] = best["H_over_d_to"] / best["H_over_d_from"]
