@@ -3,6 +3,7 @@
     python benchmarks/sweep_accuracy.py                 # → benchmarks/results-sweep-accuracy.json
     python benchmarks/sweep_accuracy.py --repeats 3 --out /tmp/r.json
     python benchmarks/sweep_accuracy.py --sections cli,cpu   # timing only
+    python benchmarks/sweep_accuracy.py --sections cpu,accuracy,others   # what results-sweep-accuracy.json holds
 
 1. Time: the benchmark sweep `chute sweep cases/jnj1990-smooth.toml --theta 15:18:0.5 --jobs 2`
    (plots on, as shipped) with numerics.richardson = true (the default: curves, folds and jumps
@@ -112,7 +113,14 @@ def cpu_in_process(repeats: int):
             "per_inclination": per, "total": total, "ratio_richardson_over_plain": total["richardson"] / total["plain"]}
 
 
-def accuracy():
+#: Beyond the benchmark sweep (section accuracy_others): rough 19° (its loose curve at H/d 44-60, where
+#: R(161, 321) was 2e-4 off) and the asymptotic surface (clustered grids): (case file, overrides, θ, H/d range).
+OTHERS = [("jnj1990-rough.toml", (), 19.0, (1.0, 60.0)),
+          ("jnj1990-smooth.toml", ("model.free_surface=asymptotic",), 16.0, (5.0, 30.0))]
+
+
+def accuracy(runs=None):
+    """``runs``: [(case, θ, H/d range)], default the benchmark sweep's inclinations."""
     from chutecli.analysis import sweep_accuracy as sa
     from chutecli.analysis.inclination import analyse
     from chutecli.case import load_case
@@ -120,21 +128,24 @@ def accuracy():
     from chutecli.numerics.family import ChuteFamily
     from chutecli.tracing import TRACE_DEFAULTS, trace_inclination
 
-    case = load_case(CASE)
+    if runs is None:
+        case = load_case(CASE)
+        runs = [(case, float(theta), (case.sweep.H_over_d_min, case.sweep.H_over_d_max))
+                for theta in np.arange(15.0, 18.0 + 1e-9, 0.5)]  # THETAS
     rel = lambda a, b: abs(a / b - 1.0)
     out = []
     jump_names = ("mdot_star", "m_T_star_from", "m_T_star_to", "H_over_d_from", "H_over_d_to", "depth_ratio",
                   "front_speed")
-    for theta in np.arange(15.0, 18.0 + 1e-9, 0.5):  # THETAS
-        theta = float(theta)
-        trace = trace_inclination(case, theta, (case.sweep.H_over_d_min, case.sweep.H_over_d_max),
-                                  case.numerics.grid_points)
+    for case, theta, hd in runs:
+        trace = trace_inclination(case, theta, hd, case.numerics.grid_points)
         cont = Continuation(ChuteFamily(trace.prm, trace.grid, case.numerics.lock_smoothing),
                             **{**TRACE_DEFAULTS, "tol": case.numerics.tolerance})
         plain = analyse(trace, cont, 0.01, case.name)
         result = sa.extrapolated_result(case, trace, plain, 0.01)
         truth = sa.fine_grid_truth(case, trace, plain)
-        row = {"theta_deg": theta, "events": len(plain.events), "jumps": len(plain.jumps),
+        row = {"case": case.name, "free_surface": case.model.free_surface, "theta_deg": theta,
+               "H_over_d_range": list(hd), "events": len(plain.events), "jumps": len(plain.jumps),
+               "counts": {k: v for k, v in result.accuracy.items() if isinstance(v, int)},
                "not_extrapolated": result.accuracy["not_extrapolated"]}
         worst = {"plain": {}, "richardson": {}, "truth_order_range": [np.inf, -np.inf]}
 
@@ -165,11 +176,13 @@ def accuracy():
                 note("jumps", [rel(rp[k], t[0][k]) for k in names], [rel(rx[k], t[0][k]) for k in names], t[1])
         row.update(worst)
         out.append(row)
-        print(f"  θ = {theta:g}°: plain {worst['plain']}  richardson {worst['richardson']}  "
+        print(f"  {case.name} θ = {theta:g}°: plain {worst['plain']}  richardson {worst['richardson']}  "
+              f"counts {row['counts']}  "
               f"truth orders {worst['truth_order_range']} spread {worst.get('truth_spread')}", flush=True)
     overall = {way: {kind: max(r[way].get(kind, 0.0) for r in out)
                      for kind in ("curve_points", "folds_and_extrema", "jumps")} for way in ("plain", "richardson")}
     return {"per_inclination": out, "worst_relative_error": overall,
+            "rows": "every row, extrapolated or not (a row that is not carries one grid's values)",
             "truth": "fine_grid_truth: Richardson from 641/1281 points of the trace grid family, order from "
                      "321/641/1281 where its two extrapolations differ by > 1e-6 (truth_order_range), truth_spread the "
                      "largest |R(641,1281) - R(321,641)|/|R|; curve points every 10th"}
@@ -180,7 +193,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--sections", default="cli,cpu,accuracy",
                     help="comma list of: cli (the command, wall and CPU), cpu (in-process CPU per inclination), "
-                         "accuracy (against fine_grid_truth)")
+                         "accuracy (against fine_grid_truth), others (the same for rough 19° and the asymptotic "
+                         "surface, OTHERS)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results-sweep-accuracy.json")
     args = ap.parse_args()
     import platform
@@ -204,6 +218,14 @@ def main():
         print("2. accuracy against fine_grid_truth")
         result["accuracy"] = accuracy()
         print("  worst:", result["accuracy"]["worst_relative_error"])
+    if "others" in sections:
+        from chutecli.case import apply_overrides, load_case
+
+        print("3. accuracy against fine_grid_truth: rough 19° and the asymptotic surface")
+        runs = [(apply_overrides(load_case(ROOT / "cases" / f), list(o)) if o else load_case(ROOT / "cases" / f),
+                 theta, hd) for f, o, theta, hd in OTHERS]
+        result["accuracy_others"] = accuracy(runs)
+        print("  worst:", result["accuracy_others"]["worst_relative_error"])
     args.out.write_text(json.dumps(result, indent=1, default=float))
     print(f"wrote {args.out}")
 

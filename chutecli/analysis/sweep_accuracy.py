@@ -523,6 +523,12 @@ class _Extrapolator:
                                     f"(values of N = {self.fine.n_points})")
             else:
                 best, ok, grids = self._third(per_level[1], per_level[2], v, names, what)
+        # the fold's numbers are its event's (folds_and_extrema, and the branch it ends), whichever grids each used
+        fold = located.get("values")
+        if fold is not None:
+            best = {**best, "mdot_star": fold["mdot_star"], "m_T_star_from": fold["m_T_star"],
+                    "H_over_d_from": fold["H_over_d"]}
+            ok = ok and located["extrapolated"]
         out.update({k: best[k] for k in names if k not in ("m_T_star_beyond", "dm_beyond")})
         if near is not None:
             out["depth_ratio"] = best["H_over_d_to"] / best["H_over_d_from"]
@@ -566,6 +572,7 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid
                        extrapolated=ok, grids=grids)
             event_rows.append(row)
             corrected[row_key(k, e.point.s)] = (values, ok, grids)  # its row in curves.csv: the located event itself
+            located.update(values=values, extrapolated=ok)
             starts[(e.point.values["flow_rate"], e.point.values["holdup"])] = (e.point, located)
     point_rows = []
     for row in result.points:
