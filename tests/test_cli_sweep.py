@@ -588,13 +588,13 @@ def test_solve_all_estimates_on_the_trace_family(tmp_path, monkeypatch):
     trace is Newton's either way); test_accuracy.py checks what traced=True computes."""
     import chutecli.workflows  # the command calls chutecli.states, which estimates each state
 
-    seen, real = [], chutecli.workflows.discretisation_error
+    seen, real = [], chutecli.workflows._steady.discretisation_error
 
     def spy(*args, **kw):
         seen.append(kw.get("traced", False))
         return real(*args, **kw)
 
-    monkeypatch.setattr(chutecli.workflows, "discretisation_error", spy)
+    monkeypatch.setattr(chutecli.workflows._steady, "discretisation_error", spy)
     result = invoke(["solve", SMOOTH, "--hd", "10.3", "--all", "--method", "picard", "--out", tmp_path / "o", *FAST])
     assert result.exit_code == 0, result.stderr
     assert seen == [True, True, True]

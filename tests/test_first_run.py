@@ -34,6 +34,14 @@ def mark(monkeypatch, tmp_path):
     return path
 
 
+def _first_run_words(code):
+    """What ``code`` prints, as words, run in a fresh interpreter as a first run would (no kernel or
+    first-run setting inherited from the test process)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
+    return subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=300, check=True).stdout.split()
+
+
 def test_a_cold_cache_answers_on_numpy_and_compiles_in_the_background(monkeypatch, mark):
     started = []
     monkeypatch.setattr(compiled, "_start_warm_process", lambda: started.append(True))
@@ -65,9 +73,7 @@ def test_a_cold_in_tree_cache_is_seen_without_numba(tmp_path):
             "started = []\n"
             "compiled._start_warm_process = lambda: started.append(True)\n"
             "print(compiled.enabled(), started, 'numba' in sys.modules, os.environ['CHUTECLI_KERNELS'])\n")
-    env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=300, check=True).stdout.split()
+    out = _first_run_words(code)
     assert out == ["False", "[True]", "False", "numpy"]
 
 
@@ -130,9 +136,7 @@ def test_the_workers_decision_needs_no_numba_in_this_process_when_the_cache_is_w
             "mark = compiled.ready_mark()\n"
             "inside = mark is not None and os.path.dirname(mark) == os.path.join(os.path.dirname(compiled.__file__), '__pycache__')\n"
             "print(inside, compiled.ready())\n")
-    env = {k: v for k, v in os.environ.items() if k not in ("CHUTECLI_KERNELS", "CHUTECLI_FIRST_RUN")}
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=300, check=True).stdout.split()
+    out = _first_run_words(code)
     beside, cold, for_workers, numba_loaded, inside, ready = (w == "True" for w in out)
     if inside:  # numba caches beside the sources here: the fast look agrees with numba's
         assert beside == ready

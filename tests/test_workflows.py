@@ -1,4 +1,4 @@
-"""The Python API of every command (chutecli/workflows.py): same files as the CLI, arguments checked first."""
+"""The Python API of every command (chutecli/workflows/): same files as the CLI, arguments checked first."""
 
 from __future__ import annotations
 
