@@ -370,7 +370,7 @@ def _richardson(case, sol: Solution, grid_points, options: NewtonOptions) -> Sol
         q = np.array([[getattr(s, k) for k in names] for s in levels])
         T_tops = [float(s.T_star[-1]) for s in levels]
     else:
-        T_tops = [float(np.exp(r.x[1::5][-1])) for r in results]
+        T_tops = [float(np.exp(disc.split(r.x)[1][-1])) for r in results]
     if same:
         q = np.vstack([[getattr(sol, k) for k in names], q])
         T_tops = [T_top, *T_tops]

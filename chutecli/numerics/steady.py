@@ -144,7 +144,6 @@ def interpolate_state(x, old: disc.Grid, new: disc.Grid, prm: FlowParameters):
     return state_from_profiles(prm, *fields)
 
 
-
 def refine(prm: FlowParameters, x, grid: disc.Grid, targets, options: NewtonOptions = NewtonOptions()):
     """The state ``x`` (on ``grid``) carried through the grids ``targets`` in turn, Newton on each.
 
