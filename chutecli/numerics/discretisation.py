@@ -155,6 +155,15 @@ def join(u, lnT, G, Sigma, z):
     return X.reshape(X.shape[:-2] + (-1,))
 
 
+def _node_terms(z, lnT, prm):
+    """ν, T*, g0, f1·T* and N_f at the nodes from the state's logit z and ln T*: what the residual and
+    the chain-rule Jacobian both start from."""
+    nu = eq.volume_fraction_from_logit(z, prm.nu0)
+    T = np.exp(lnT)
+    g0 = c.radial_distribution(nu, prm.nu0)
+    return nu, T, g0, eq.pressure(nu, prm, g0) * T, eq.friction(nu, prm)
+
+
 def residual(x, grid: Grid, prm: FlowParameters, smoothing: float = 0.0):
     """Scaled residual of the discrete equations, shape (…, 5N).
 
@@ -184,11 +193,7 @@ def residual(x, grid: Grid, prm: FlowParameters, smoothing: float = 0.0):
         prm_node = prm_cell = prm
     A = prm_cell.A
     h = grid.h
-    nu = eq.volume_fraction_from_logit(z, prm.nu0)
-    T = np.exp(lnT)
-    g0 = c.radial_distribution(nu, prm.nu0)
-    f1T = eq.pressure(nu, prm, g0) * T
-    nf = eq.friction(nu, prm)
+    nu, T, g0, f1T, nf = _node_terms(z, lnT, prm)
 
     state = np.log(f1T + nf) - np.log(Sigma)
 
@@ -327,11 +332,7 @@ def chain_rule_jacobian(x, grid: Grid, prm: FlowParameters):
     a2 = A * A
     h = grid.h
     w = grid.cell_weight
-    nu = eq.volume_fraction_from_logit(z, prm.nu0)
-    T = np.exp(lnT)
-    g0 = c.radial_distribution(nu, prm.nu0)
-    f1T = eq.pressure(nu, prm, g0) * T
-    nf = eq.friction(nu, prm)
+    nu, T, g0, f1T, nf = _node_terms(z, lnT, prm)
     stress = f1T + nf
     nz = nu * (1.0 - nu / prm.nu0)
     dnf = eq.friction_derivative(nu, prm, nf)
