@@ -1,13 +1,17 @@
 """CPU time of the bundled fit in one process (``Fitter(..., jobs=1)``, grid 3, 2 starts, 8 Sobol points,
-25 evaluations per run, profiles), for a checkout ROOT, printed as one JSON line (issue 16).
+25 evaluations per run, profiles), for a checkout ROOT, printed as one JSON line (issue 16), with the
+CPU time per stage: the design (stage 1), the local runs, the profiles (their prefetch included), the
+point metrics, and the rest (the answer's trace with the scan and its central-difference Jacobian).
 
 CPU time, not wall time, so that two variants can run at once on a loaded machine: e.g.
 
-    python benchmarks/fit_cpu.py /work/main before & python benchmarks/fit_cpu.py . after --warm
+    git worktree add --detach /tmp/fit4base main
+    python benchmarks/fit_cpu.py /tmp/fit4base before & python benchmarks/fit_cpu.py . after
 
-Last run (2 concurrent, load 10-13): main 194.6 s CPU, 52 full traces; this checkout with --warm
-204.8 s CPU, 39 full traces + 33 local evaluations (11 fallbacks); both phi' 0.365468, e_w 0.863041,
-chi2 21.1528.  Asserts nothing.
+``--warm``: the opt-in warm evaluation; ``--no-seeded``: every set traced with the scan (a checkout
+whose Fitter has the ``seeded`` option).  Asserts nothing.
+
+Runs: see benchmarks/README.md and results-fit-cpu.json.
 """
 import json
 import sys
@@ -16,7 +20,7 @@ import time
 
 def main():
     root, label = sys.argv[1], sys.argv[2]
-    warm = "--warm" in sys.argv[3:]
+    flags = sys.argv[3:]
     sys.path.insert(0, root)
     import chutecli
     from chutecli.analysis.fit import Fitter, parse_vary
@@ -26,11 +30,32 @@ def main():
     assert chutecli.__file__.startswith(str(__import__("pathlib").Path(root).resolve())), chutecli.__file__
     case = load_case(root + "/cases/jnj1990-smooth.toml")
     fr = read_curve_data(root + "/tests/data/synthetic_smooth.csv", case).frame
+    stages = {}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            c = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                stages[name] = stages.get(name, 0.0) + time.process_time() - c
+        return wrapper
+
+    for name, method in (("design", "grid_stage"), ("local_runs", "_run_from"), ("profiles", "_prefetch_profiles"),
+                         ("profiles", "profile"), ("point_metrics", "point_metrics")):
+        setattr(Fitter, method, timed(name, getattr(Fitter, method)))
+    kw = {}
+    if "--warm" in flags:
+        kw["warm"] = True
+    if "--no-seeded" in flags:
+        kw["seeded"] = False
     t, c = time.perf_counter(), time.process_time()
-    kw = {"warm": True} if warm else {}
     with Fitter(case, fr, parse_vary("specularity,e_w"), (1.0, 60.0), 41, jobs=1, **kw) as f:
         est = f.run(grid=3, starts=2, design=8, max_nfev=25)
-    print(json.dumps({"label": label, "cpu_s": time.process_time() - c, "wall_s": time.perf_counter() - t,
+    cpu = time.process_time() - c
+    stages["rest"] = cpu - sum(stages.values())
+    print(json.dumps({"label": label, "cpu_s": cpu, "wall_s": time.perf_counter() - t,
+                      "stages_cpu_s": {k: round(v, 2) for k, v in stages.items()},
                       "sets": est.evaluations, "counts": est.evaluation_counts, "chi2": est.chi2_best,
                       "params": {p["name"]: [p["best"], p["ci95"], p["ci95_jacobian"]] for p in est.parameters},
                       "warnings": est.warnings}))

@@ -362,6 +362,36 @@ def test_local_residuals_equal_the_full_trace(smooth_case):
     assert abs(r_local @ r_local - r_full @ r_full) < 0.05
 
 
+def test_seeded_trace_equals_the_trace_with_the_scan(smooth_case):
+    """A trace seeded from a nearby set's curves (no scan) against one with the scan at the same set,
+    bundled data, 16° and 17°, two sets 0.01 of the bounds apart (the fit's Jacobians and profiles):
+    the same seeds at the same depths followed by the same continuation, so the same nodes: the
+    residuals agree to round-off (found 1e-13; bound 1e-9, a tenth of the corrector tolerance) and
+    the branch structure is the same.  From the case's own values (φ′ 0.25, e_w 0.91: 17° has 15
+    branches there, 5 at the other set) the structure differs, and the seeded trace says so (found:
+    a seed that no longer converges at its depth)."""
+    from chutecli.analysis import local_curves as lc
+    from chutecli.analysis.compare import compare_points
+
+    frame = read_curve_data(SYNTHETIC_FILE, smooth_case).frame.reset_index(drop=True)
+    ov0 = ["base.specularity=0.36", "base.wall_restitution=0.86"]
+    ov1 = ["base.specularity=0.3699", "base.wall_restitution=0.8695"]
+    for th in (16.0, 17.0):
+        rows = frame[frame["theta_deg"] == th].reset_index(drop=True)
+        _, b0 = lc.trace_for_fit(smooth_case, th, (1.0, 60.0), N, ov0)
+        sk = lc.skeleton_of(b0)
+        assert sk is not None and len(sk.seeds) == len({b.curve for b in b0})
+        r_scan, b_scan = lc.trace_for_fit(smooth_case, th, (1.0, 60.0), N, ov1)
+        r_seed, b_seed = lc.trace_seeded(smooth_case, th, (1.0, 60.0), N, ov1, sk)
+        assert lc.branch_signature(b_seed) == lc.branch_signature(b_scan)
+        a, b = (compare_points(rows, {th: r}) for r in (r_scan, r_seed))
+        assert np.max(np.abs(a["residual"].to_numpy() - b["residual"].to_numpy())) < 1e-9
+        assert a["branch_nearest"].tolist() == b["branch_nearest"].tolist()
+    _, b_case = lc.trace_for_fit(smooth_case, 17.0, (1.0, 60.0), N)
+    with pytest.raises(lc.LocalFailure, match="branch structure changed|seed did not converge|two curves"):
+        lc.trace_seeded(smooth_case, 17.0, (1.0, 60.0), N, ov1, lc.skeleton_of(b_case))
+
+
 @pytest.mark.slow
 def test_warm_fit_equals_the_full_trace_fit(smooth_case):
     """The whole two-parameter fit with and without warm starts: the same answer within a tenth of

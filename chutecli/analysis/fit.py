@@ -14,8 +14,15 @@ effective-variance ṁ* residual at the measured hold-up (``"mdot"``).
 
 *Evaluations.*  A parameter set far from every traced one is traced in full
 (scan, seeds, continuation over the H/d range: :mod:`chutecli.analysis.local_curves`
-``trace_for_fit``, the sweep engine without the per-point solutions), and the
-trace becomes a *reference*.  A set within ``local_curves.RADIUS`` of a
+``trace_for_fit``, the sweep engine without the per-point solutions).  A set
+within ``local_curves.SEEDED_RADIUS`` (0.05 of the bounds) of one traced with the
+scan is traced in full too, but from that set's curves (``seeded=True``, the
+default: :func:`local_curves.trace_seeded`, each curve's seed state corrected at
+its depth and followed by the same continuation, no scan, about half the cost),
+accepted only with the same branch structure (else traced with the scan); the
+answer's χ² is always from a trace with the scan.  The rest of this paragraph is
+the opt-in ``warm=True`` (which turns ``seeded`` off): a set traced in full
+becomes a *reference*.  A set within ``local_curves.RADIUS`` of a
 reference (the finite-difference perturbations, small steps, the profiles) is
 evaluated from the reference's states near the data points, continued to the
 new parameters by Newton's method, with the folds located again; where that
@@ -251,6 +258,13 @@ def _sens_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths,
                                        seed_depths, trace_options, delta, keep_branches)
 
 
+def _seeded_task(case, theta, H_over_d_range, grid_points, overrides, seed_depths, trace_options, perturbed, steps,
+                 points, delta, skeleton):
+    """A trace from a nearby set's curves, or with the scan (see local_curves.trace_for_fit_seeded)."""
+    return lc.trace_for_fit_seeded(case, theta, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                                   seed_depths, trace_options, delta, skeleton)
+
+
 def _local_task(case, frame, ref, overrides, grid_points, rows=None):
     """Residuals near a reference, or the reason (a str) why the local evaluation cannot vouch for them."""
     try:
@@ -298,7 +312,7 @@ class Fitter:
 
     def __init__(self, case, frame, params, H_over_d_range, grid_points=41, jobs=1, progress=None,
                  seed_depths=SEED_DEPTHS, trace_options=None, diff_step=1e-3, residual="distance", xtol=1e-3,
-                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch"):
+                 ftol=1e-6, scheduler=None, warm=False, derivatives="branch", seeded=True):
         if residual not in RESIDUALS:
             raise ValueError(f"residual must be one of {', '.join(RESIDUALS)}; got {residual!r}")
         self.column = RESIDUALS[residual]
@@ -325,6 +339,10 @@ class Fitter:
         self.counts = {"full": 0, "local": 0, "local_failed": 0, "jacobian_branch": 0, "jacobian_differences": 0,
                        "local_failed_because": {}}
         self.sens: dict = {}  # key -> ∂r/∂u along the nearest branches (NaN rows: differenced)
+        # sets near one traced with the scan are traced from its curves (local_curves.trace_seeded)
+        self.seeded = bool(seeded) and not self.warm
+        self.skeletons: dict = {}  # (key, θ) -> local_curves.Skeleton of a trace with the scan
+        self.counts.update(seeded=0, seeded_failed=0, seeded_failed_because={})
 
     # --- process pool --------------------------------------------------------
     def __enter__(self):
@@ -420,7 +438,9 @@ class Fitter:
                     self.rcache[k] = (r, ids, "local")
         else:
             full = todo
-        if full:
+        if full and self.seeded:
+            self._trace_seeded(full, force)
+        elif full:
             self.evaluations += len(full)
             pairs = [(k, th) for k in full for th in self.thetas]
             args = [(self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
@@ -453,6 +473,56 @@ class Fitter:
                 self.rcache[k] = (rows[self.column].to_numpy(float), ids, "full")
                 self._note(f"{self.evaluations} parameter sets traced in full, {self.counts['local']} near them")
         return [self.rcache[k][:2] for k in keys]
+
+    def _skeleton_near(self, key, th):
+        """The skeleton of the nearest set traced with the scan at θ, within SEEDED_RADIUS, or None."""
+        u = self.unit_of(key)
+        best, dist = None, lc.SEEDED_RADIUS
+        for (k, t), sk in self.skeletons.items():
+            if t == th:
+                d = float(np.max(np.abs(self.unit_of(k) - u)))
+                if d <= dist:
+                    best, dist = sk, d
+        return best
+
+    def _trace_seeded(self, keys, force):
+        """Full traces of ``keys``: from the curves of a set traced with the scan nearby (SEEDED_RADIUS)
+        where there is one and ``force`` is not set, else with the scan; the branch derivatives with them."""
+        self.evaluations += len(keys)
+        pairs = [(k, th) for k in keys for th in self.thetas]
+        args = []
+        for k, th in pairs:
+            pert = self._perturbations(k) if self.derivatives == "branch" else ((), ())
+            args.append((self.case, th, self.H_over_d_range, self.n, overrides_for(self.params, k), self.seed_depths,
+                         self.trace_options, *pert, self._points[th], self.delta,
+                         None if force else self._skeleton_near(k, th)))
+        got = dict(zip(pairs, self._map(_seeded_task, args)))
+        why = self.counts["seeded_failed_because"]
+        for k in keys:
+            J = np.full((len(self.frame), len(self.params)), np.nan)
+            scanned = True
+            for th in self.thetas:
+                res, sk, Jt, how = got[(k, th)]
+                if Jt is not None:
+                    J[self._rows[th]] = Jt
+                if how == "seeded":
+                    self.counts["seeded"] += 1
+                    scanned = False
+                else:
+                    if how != "scan":
+                        self.counts["seeded_failed"] += 1
+                        reason = how.split(": ", 1)[1]
+                        why[reason] = why.get(reason, 0) + 1
+                    if sk is not None:
+                        self.skeletons[(k, th)] = sk
+            if self.derivatives == "branch":
+                self.sens[k] = J
+            self.counts["full"] += 1
+            rows = compare_points(self.frame, {th: got[(k, th)][0] for th in self.thetas}, self.delta)
+            ids = [(0, float(th), int(b)) for th, b in zip(rows["theta_deg"], rows["branch_nearest"])]
+            # "full": every inclination traced with the scan (what the answer is reported from)
+            self.rcache[k] = (rows[self.column].to_numpy(float), ids, "full" if scanned else "seeded")
+            self._note(f"{self.evaluations} parameter sets traced, {self.counts['seeded']} curves from a nearby set's")
 
     @property
     def _points(self):
@@ -530,7 +600,7 @@ class Fitter:
             key = self._key(self.values_of(u))
             self.evaluate([list(key)])
             Jb = self.sens.get(key)
-            if Jb is not None and self.rcache[key][2] == "full":
+            if Jb is not None and self.rcache[key][2] in ("full", "seeded"):
                 J = np.zeros_like(Jb)
                 J[:, cols] = Jb[:, cols]
                 bad = ~np.all(np.isfinite(J), axis=1)
@@ -798,7 +868,9 @@ class Fitter:
                        f"{CHI2_95_1:g} x {scale:.4g}; ci95 is the profile interval",
             metrics_start=m_start, metrics_best=m_best, p_value=p_value, warnings=warnings, gauss_newton_gain=gain,
             straddled_points=[int(i) for i in info["straddled"]], profiles=profiles,
-            evaluation_counts={**self.counts, "local_failed_because": dict(self.counts["local_failed_because"])}, jacobian_branch_vs_differences=branch_check)
+            evaluation_counts={**self.counts, "local_failed_because": dict(self.counts["local_failed_because"]),
+                               "seeded_failed_because": dict(self.counts["seeded_failed_because"])},
+            jacobian_branch_vs_differences=branch_check)
         return est
 
     def _profile_guess(self, k, u_best, t, cov_u):

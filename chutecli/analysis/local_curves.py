@@ -682,3 +682,119 @@ def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overr
         except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
             J = None
     return res, (branches if keep_branches else None), J
+
+
+# ---------------------------------------------------------------------------
+# Full traces seeded from a nearby set's curves (no scan)
+# ---------------------------------------------------------------------------
+
+#: A parameter set this close (max norm, unit box) to a set traced with the scan is traced from that
+#: set's curves (:func:`trace_seeded`): ~3 standard errors of φ′ on the bundled data, what the
+#: Jacobians, the profiles and the last steps of a local run need.
+SEEDED_RADIUS = 0.05
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """What a seeded trace needs from a trace with the scan at one inclination: every curve's seed
+    (its node at s = 0, where the trace started it, oriented as the trace went) and the branch structure."""
+
+    seeds: tuple  # per curve, in curve order: the seed Point
+    signature: tuple  # per branch: (curve, stable, negligible, start kind, end kind)
+
+
+def branch_signature(branches):
+    return tuple((b.curve, bool(b.stable), bool(b.negligible), b.start_kind, b.end_kind) for b in branches)
+
+
+def skeleton_of(branches):
+    """The :class:`Skeleton` of a trace's branches, or None (a curve without its seed node)."""
+    seeds = {}
+    for b in branches:
+        for pt in b.points:
+            if pt.kind == "start" and pt.s == 0.0:
+                seeds.setdefault(b.curve, pt)
+    curves = sorted({b.curve for b in branches})
+    if curves != list(range(len(curves))) or any(k not in seeds for k in curves):
+        return None
+    return Skeleton(tuple(seeds[k] for k in curves), branch_signature(branches))
+
+
+def trace_seeded(case, theta_deg, H_over_d_range, grid_points, overrides, skeleton: Skeleton, trace_options=None):
+    """(lite result, branches): every curve of ``skeleton`` traced again at the parameters ``overrides``.
+
+    The full trace (:func:`chutecli.tracing.trace_inclination`) with the scan's seeds replaced by the
+    nearby set's: each curve's seed state, corrected by Newton's method at its depth, is followed both
+    ways by the same continuation, in the same curve order (so branch numbers keep their meaning).
+    The scan (about half the cost of a full trace) is what finds curves; here the curves are the
+    nearby set's, and the answer is accepted only if its branch structure is theirs: the same
+    curves, each with the same sequence of branches (stability, negligible cusps, why each starts
+    and ends).  A fold born, vanished or moved past a range end, two curves joined, a curve that
+    closes or opens: LocalFailure (the caller traces with the scan).  A new curve born away from
+    every traced one between the two sets is the one thing this cannot see; the caller keeps the
+    sets within :data:`SEEDED_RADIUS` of a set traced with the scan.
+    """
+    from ..case import apply_overrides
+    from ..numerics.continuation import Continuation
+    from ..numerics.family import ChuteFamily
+    from ..numerics.grids import trace_grid
+    from ..tracing import TRACE_DEFAULTS, InclinationTrace, _Crossings, coverage_gaps, trace_curve
+
+    if overrides:
+        case = apply_overrides(case, list(overrides))
+    lo, hi = (float(a) for a in H_over_d_range)
+    c = case.with_flow(theta_deg=float(theta_deg), H_over_d=lo)
+    family = ChuteFamily(c.flow_parameters(), trace_grid(c, int(grid_points)), c.numerics.lock_smoothing)
+    cont = Continuation(family, **{**TRACE_DEFAULTS, "tol": c.numerics.tolerance, **(trace_options or {})})
+    crossings = _Crossings(cont, family)
+    curves = []
+    try:
+        for seed in skeleton.seeds:
+            got = _correct_on_plane(cont, seed, seed.x, np.zeros_like(seed.x), 1.0, cont._w(seed.x, seed.p))
+            if got is None:
+                raise LocalFailure("a curve's seed did not converge at the new parameters")
+            A = float(np.exp(seed.p))
+            if curves and crossings.traced(curves, A, got[0]):
+                raise LocalFailure("two curves' seeds on one curve")
+            curves.append(trace_curve(cont, family, got[0], A, (np.log(lo), np.log(hi))))
+        trace = InclinationTrace(float(theta_deg), (lo, hi), curves, len(curves), coverage_gaps(curves, lo, hi),
+                                 family.prm, family.grid)
+        res, branches = lite_result(trace)
+    except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+        raise LocalFailure(f"the seeded trace failed ({type(exc).__name__})") from None
+    if res is None or branch_signature(branches) != skeleton.signature:
+        raise LocalFailure("the branch structure changed")
+    return res, branches
+
+
+def trace_for_fit_seeded(case, theta_deg, H_over_d_range, grid_points, overrides, perturbed, steps, points,
+                         seed_depths=None, trace_options=None, delta=None, skeleton=None):
+    """:func:`trace_with_sensitivities` from ``skeleton``'s seeds (:func:`trace_seeded`) when given and
+    the branch structure holds, else with the scan.
+
+    Returns (lite result or None, the skeleton of a trace with the scan (None after a seeded one),
+    J at this inclination or None, how: ``"seeded"``, ``"scan"`` or ``"scan: <why the seeded one failed>"``).
+    """
+    from ..case import apply_overrides
+
+    how = "scan"
+    res = branches = None
+    if skeleton is not None:
+        try:
+            res, branches = trace_seeded(case, theta_deg, H_over_d_range, grid_points, overrides, skeleton,
+                                         trace_options)
+            how = "seeded"
+        except LocalFailure as exc:
+            how = f"scan: {exc}"
+    if how != "seeded":
+        res, branches = trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides, seed_depths,
+                                      trace_options)
+    J = None
+    if res is not None and perturbed:
+        try:
+            J = branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
+                                     branches, points, perturbed, steps, grid_points, delta)[2]
+        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
+            J = None
+    sk = skeleton_of(branches) if (how != "seeded" and branches) else None
+    return res, sk, J, how

@@ -182,7 +182,8 @@ def fit(case: Case, data, vary: Sequence[str] | str = ("specularity", "e_w"), bo
     fitted_case = apply_overrides(case, overrides_for(params, best_values), source="fit")
     settings = {"vary": [p.name for p in params], "grid": grid, "design": design, "starts": starts,
                 "max_evals": max_evals, "jobs": jobs, "residual": residual, "diff_step_unit_box": fitter.diff_step,
-                "profile": bool(profile), "warm_starts": fitter.warm, "derivatives": fitter.derivatives}
+                "profile": bool(profile), "warm_starts": fitter.warm, "seeded_traces": fitter.seeded,
+                "derivatives": fitter.derivatives}
     return FitResult(case=case, fitted_case=fitted_case, data=measured, estimate=estimate, points_start=rows_start,
                      points_best=rows_best, curves_start=before, curves_best=after, H_over_d_range=hd,
                      grid_points=int(grid_points), settings=settings)
