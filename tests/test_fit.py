@@ -9,9 +9,9 @@ e_w = 0.85 (table 2 has 0.25 and 0.91), θ = 16° and 17°.
 Default run: parameter handling, the identifiability of (φ′, e_w) from the
 Jacobian, a one-parameter fit through the command line, the search, flags,
 Jacobian and profile intervals on misfits known in closed form (no tracing),
-and warm-started residuals against a full trace.
-Slow: the two-parameter fit from the table-2 values, the warm fit against the
-full-trace fit, the four data sets on which the old search failed silently,
+warm-started residuals and seeded traces against a full trace.
+Slow: the two-parameter fit from the table-2 values, the warm fit and the seeded
+fit against the full-trace fit, the four data sets on which the old search failed silently,
 and the reproducibility of the bundled synthetic file; the coverage test is
 tests/test_fit_coverage.py.
 """
@@ -406,6 +406,25 @@ def test_warm_fit_equals_the_full_trace_fit(smooth_case):
     for a, b in zip(out[True].parameters, out[False].parameters):
         assert abs(a["best"] - b["best"]) <= 0.1 * b["stderr_scaled"]
     assert out[True].chi2_best == pytest.approx(out[False].chi2_best, abs=0.05)
+
+
+@pytest.mark.slow
+def test_seeded_fit_equals_the_fit_with_the_scan_everywhere(smooth_case):
+    """The bundled fit with seeded traces (the default) and with every set traced with the scan: seeded
+    traces follow the same seeds by the same continuation (the same nodes, residuals equal to 1e-13 in
+    test_seeded_trace_equals_the_trace_with_the_scan), so the same answer; bound a hundredth of a
+    standard error and χ² to 1e-6 (benchmarks/fit_cpu.py found every digit equal but the last 2-3)."""
+    ds = read_curve_data(SYNTHETIC_FILE, smooth_case)
+    out = {}
+    for seeded in (True, False):
+        with Fitter(smooth_case, ds.frame, parse_vary("specularity,e_w"), (1.0, 60.0), N, jobs=2,
+                    seeded=seeded) as f:
+            out[seeded] = f.run(grid=3, starts=2, design=8, max_nfev=25)
+    assert out[True].evaluation_counts["seeded"] > 0 and out[False].evaluation_counts["seeded"] == 0
+    for a, b in zip(out[True].parameters, out[False].parameters):
+        assert abs(a["best"] - b["best"]) <= 0.01 * b["stderr_scaled"]
+        assert a["ci95"] == pytest.approx(b["ci95"], abs=0.01 * b["stderr_scaled"])
+    assert out[True].chi2_best == pytest.approx(out[False].chi2_best, abs=1e-6)
 
 
 # ---------------------------------------------------------------------------

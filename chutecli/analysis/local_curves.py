@@ -50,6 +50,11 @@ The residuals agree with those of a full trace at v to the accuracy of the
 interpolant of the traced curve (different nodes): ~2e-3 of an error bar at
 Δu = 1e-3 to 1e-2 on the bundled data (tests/test_fit.py).
 
+*Seeded traces* (:func:`trace_seeded`, what the fit does by default near a set traced
+with the scan): the whole trace again, but each curve started from the nearby set's seed
+state corrected at its depth instead of from the scan's states (the scan is about half
+of a trace's cost); accepted only with the nearby set's branch structure.
+
 *Derivatives along the branch* (:func:`branch_sensitivities`, what the fit's
 local runs use by default): with a full trace, the derivative of each
 point's distance residual with respect to the fitted parameters, from the
