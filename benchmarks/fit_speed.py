@@ -8,7 +8,8 @@ specularity,e_w --jobs J --no-plot`` as a subprocess for each variant, in altern
   the fit before this work (every Jacobian by finite differences, profiles by least_squares);
 - ``differences``: this checkout with ``--derivatives differences`` (only the profile's
   Gauss-Newton re-minimisation is new);
-- ``branch``: this checkout as shipped (derivatives along the nearest branch, with every trace).
+- ``branch``: this checkout as shipped (derivatives along the nearest branch, with every trace; sets near one
+  traced with the scan traced from its curves, local_curves.trace_seeded).
 
 Each run's wall time, the 1-minute load before it, the parameter sets traced (fit.json
 ``evaluation_counts``) and the answer (best, profile and Jacobian intervals, χ², p) are printed
