@@ -505,7 +505,7 @@ class Fitter:
             J = np.full((len(self.frame), len(self.params)), np.nan)
             scanned = True
             for th in self.thetas:
-                res, sk, Jt, how = got[(k, th)]
+                _, sk, Jt, how = got[(k, th)]
                 if Jt is not None:
                     J[self._rows[th]] = Jt
                 if how == "seeded":
