@@ -32,11 +32,15 @@ def warm() -> None:
 
     import chutecli
     from chutecli.numerics import banded, compiled, shooting
+    from chutecli.numerics.compiled import newton as compiled_newton
     from chutecli.tracing import trace_inclination
 
     case = chutecli.default_case()
     chutecli.solve(case, grid_points=41)                       # scan, surface ν(1), compiled Newton
-    trace_inclination(case, 16.0, (9.0, 11.0), 21)              # box residual/Jacobian, band LU in continuation
+    trace = trace_inclination(case, 16.0, (9.0, 11.0), 21)      # box residual/Jacobian, band LU in continuation
+    pt = trace.curves[0].points[0]                              # the sweep extrapolation's compiled corrector
+    compiled_newton.bordered_correct(pt.x, pt.p, pt.tangent_x, pt.tangent_p, np.full(pt.x.size, 1.0 / pt.x.size), 1.0,
+                                     0.0, None, trace.grid, trace.prm, 1e-10, 8, want_tangent=True)
     shooting.shoot(case.flow_parameters(16.0, 10.0), -1.0)      # LSODA's right-hand side
     old = compiled.set_scan_threads(2)
     try:                                                        # the threaded scan

@@ -250,3 +250,49 @@ def test_a_refinement_chain_stops_at_the_first_grid_that_fails(smooth_case):
         results, q = steady.refine(prm, sol.state, grid, [grid], NewtonOptions())
         direct = DiscreteProblem(prm, grid, NewtonOptions()).solve(sol.state)
     assert_same(results[0], direct)
+
+
+@pytest.mark.parametrize("theta,hd", [(16.0, (5.0, 15.0)), (17.0, (1.0, 60.0))])
+def test_the_compiled_corrector_is_the_python_corrector(smooth_case, theta, hd):
+    """compiled.newton.bordered_correct (the sweep's extrapolation, analysis/sweep_accuracy._Corrector)
+    against Continuation.correct and step_from on the same bordered system: traced points carried to
+    the grid with every cell halved and re-converged on the normal plane (ds = 0, from the carried
+    point), and steps of ±0.01 and 0.05 along the curve from there (with the new tangent).  Both run
+    the same box and band kernels; the elimination's dot products are summed in another order, so
+    the iterates agree to round-off, not bit for bit, and so do the iteration counts."""
+    from chutecli.analysis import sweep_accuracy as sa
+    from chutecli.numerics.continuation import Continuation
+    from chutecli.tracing import TRACE_DEFAULTS, trace_inclination
+
+    trace = trace_inclination(smooth_case, theta, hd, 161)
+    level = sa.Level(smooth_case, trace.prm, 161, 321)
+    assert level.cont._compiled
+    python = Continuation(level.family, **{**TRACE_DEFAULTS, "tol": smooth_case.numerics.tolerance})
+    checked = 0
+    for c in trace.curves:
+        for pt in c.points[::15]:
+            x0 = sa.carry(pt.x, trace.grid, level.grid)
+            t0 = sa.carry(pt.tangent_x, trace.grid, level.grid)
+            w = level.family.weights(x0, pt.p)
+            a, b = python.correct(x0, pt.p, t0, pt.tangent_p, 0.0, w), level.cont.correct(x0, pt.p, t0, pt.tangent_p,
+                                                                                          0.0, w)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            assert a[2] == b[2] and b[3] is None
+            np.testing.assert_allclose(b[0], a[0], rtol=1e-11, atol=1e-11)
+            assert b[1] == pytest.approx(a[1], rel=1e-13, abs=1e-13)
+            q = python.point(a[0], a[1], *python.tangent(a[0], a[1], (t0, pt.tangent_p)), pt.s)
+            for ds in (-0.01, 0.01, 0.05):
+                s1, s2 = python.step_from(q, ds), level.cont.step_from(q, ds)
+                assert (s1 is None) == (s2 is None)
+                if s1 is None:
+                    continue
+                assert s1.iterations == s2.iterations and s1.s == s2.s
+                np.testing.assert_allclose(s2.x, s1.x, rtol=1e-11, atol=1e-11)
+                np.testing.assert_allclose(s2.tangent_x, s1.tangent_x, rtol=1e-9, atol=1e-11)
+                assert s2.tangent_p == pytest.approx(s1.tangent_p, rel=1e-9, abs=1e-12)
+                for k, v in s1.values.items():
+                    assert s2.values[k] == pytest.approx(v, rel=1e-11)
+                checked += 1
+    assert checked >= 10

@@ -44,6 +44,7 @@ from ..numerics import discretisation as disc
 from ..numerics.continuation import Continuation, illinois
 from ..numerics.family import ChuteFamily
 from ..numerics.grids import ORDER, trace_grid
+from ..numerics.steady import DiscreteProblem, NewtonOptions
 from ..tracing import TRACE_DEFAULTS
 from .branches import crossing, multiplicity_intervals, split_branches
 
@@ -95,6 +96,12 @@ LEVEL_TOL = 1e-12
 #: only differences between grids (≥ 1e-6 relative), and one Newton step fewer halves what locating costs.
 JUMP_LEVEL_TOL = 1e-10
 
+#: Iterations allowed to the damped Newton that re-converges a point at fixed depth on another grid
+#: (:meth:`Level.at_depth`): the bordered corrector's 8 (TRACE_DEFAULTS), and a few for step halving.
+#: Few on purpose: from the carried state Newton converges in 1–3; one that needs many has left the
+#: point's neighbourhood (another state at the same depth may be there), and the row says so.
+AT_DEPTH_MAXITER = 12
+
 #: The quantities extrapolated at a curve point (CSV column → value on a level).
 POINT_QUANTITIES = ("H_over_d", "m_T_star", "mdot_star", "u_slip_star", "nu_mean")
 
@@ -104,6 +111,53 @@ def carry(v, old: disc.Grid, new: disc.Grid):
     return disc.join(*(np.interp(new.Y, old.Y, f) for f in disc.split(v)))
 
 
+class _Corrector(Continuation):
+    """The continuation on one level, its corrector compiled where the kernels cover the family
+    (:func:`chutecli.numerics.compiled.newton.bordered_correct`: the force-balance surface, the
+    exact kink): the same Newton iteration on the same bordered system, step for step, to
+    round-off.  Re-converging a traced point on another grid and locating an event or a level
+    there are a few corrector solves each, and in Python the loop around the kernels (dispatch,
+    the bordered elimination's small arrays) cost as much as the kernels (issue 15).  Elsewhere,
+    and where the kernel meets an exactly singular band, :class:`Continuation`'s own corrector.
+
+    ``correct`` returns ``lin`` None from the compiled path: the new tangent is the kernel's
+    (:meth:`step_from`), nothing else here reads it."""
+
+    def __init__(self, problem, **options):
+        super().__init__(problem, **options)
+        from ..model import free_surface
+        from ..numerics import compiled
+
+        self._compiled = (compiled.enabled() and free_surface.condition(problem.prm).compiled
+                          and problem.smoothing == 0.0)
+
+    def _kernel(self, x0, p0, tx, tp, ds, w, start, want_tangent):
+        if not self._compiled:
+            return NotImplemented
+        from ..numerics.compiled.newton import bordered_correct
+
+        opts = self.opts
+        return bordered_correct(x0, p0, tx, tp, w, opts["parameter_weight"], ds, start, self.problem.grid,
+                                self.problem.prm, opts["tol"], opts["corrector_maxiter"], want_tangent)
+
+    def correct(self, x0, p0, tx, tp, ds, w, start=None):
+        res = self._kernel(x0, p0, tx, tp, ds, w, start, False)
+        if res is NotImplemented:
+            return super().correct(x0, p0, tx, tp, ds, w, start)
+        return None if res is None else (*res[:3], None)
+
+    def step_from(self, pt, ds):
+        w = self._w(pt.x, pt.p)
+        res = self._kernel(pt.x, pt.p, pt.tangent_x, pt.tangent_p, ds, w, None, True)
+        if res is NotImplemented:
+            return super().step_from(pt, ds)
+        if res is None:
+            return None
+        x, p, its, tangent = res
+        tx, tp = self._normalise(*tangent, w, (pt.tangent_x, pt.tangent_p))
+        return self.point(x, p, tx, tp, pt.s + ds, its)
+
+
 class Level:
     """The family, corrector and grid of one member of the trace grid family."""
 
@@ -111,8 +165,23 @@ class Level:
         self.n_points = int(n_points)
         self.grid = trace_grid(case, self.n_points, (n_trace - 1) / (self.n_points - 1))
         self.family = ChuteFamily(prm, self.grid, case.numerics.lock_smoothing)
-        self.cont = Continuation(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
+        self.cont = _Corrector(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
                                                  "tol": case.numerics.tolerance if tol is None else tol})
+        self._newton = NewtonOptions(self.cont.opts["tol"], AT_DEPTH_MAXITER, case.numerics.lock_smoothing)
+
+    def at_depth(self, x0, p):
+        """The state at fixed ln(H/d) = ``p`` on this level from ``x0``: (x, p, iterations), or None.
+
+        Damped Newton at that depth (:meth:`chutecli.numerics.steady.DiscreteProblem.solve`: the
+        compiled loop where it applies, step halving on the residual norm), to this level's
+        tolerance on the same scaled residual as the corrector's.  The bordered corrector with the
+        border row e_p solves the same equations, in Python and undamped: this is ~10× cheaper
+        per point, and converges where the undamped iteration cycles (the asymptotic surface's
+        tail resolved on the clustered grid)."""
+        res = DiscreteProblem(self.family.parameters(float(p)), self.grid, self._newton).solve(x0)
+        if not res.converged:
+            return None
+        return res.x, float(p), res.iterations
 
     def quantities(self, x, p):
         """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d)."""
@@ -136,12 +205,14 @@ class Level:
         t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
         # a curve's end on the H/d range boundary stays on it, and a seed at its depth
         fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
-        tx, tp = (np.zeros_like(x0), 1.0) if fixed_depth else t0
-        start = None if shift is None else (x0 + shift[0], pt.p + (0.0 if fixed_depth else shift[1]))
-        res = self.cont.correct(x0, pt.p, tx, tp, 0.0, self.family.weights(x0, pt.p), start)
+        if fixed_depth:
+            res = self.at_depth(x0 if shift is None else x0 + shift[0], pt.p)
+        else:
+            start = None if shift is None else (x0 + shift[0], pt.p + shift[1])
+            res = self.cont.correct(x0, pt.p, *t0, 0.0, self.family.weights(x0, pt.p), start)
         if res is None:
             return None
-        x, p, its, _ = res
+        x, p, its = res[:3]
         if not with_tangent:
             return x, p, its
         return self.cont.point(x, p, *self.cont.tangent(x, p, t0), pt.s, its)

@@ -24,9 +24,10 @@ import numpy as np
 
 from ._jit import jit
 from .band import factor as band_factor
+from .band import matvec as band_matvec
 from .band import solve as band_solve
 from .box import UPPER, box
-from .physics import c, eq
+from .physics import c, eq, with_depth
 
 LOWER = UPPER
 
@@ -381,3 +382,151 @@ def refine(x0, grid0, targets, prm, tol, maxiter, min_damping, backend=""):
                                     int(iterations[k]), _message(int(outcome[k]), norm, int(infos[k])),
                                     histories[k, :n_hist[k]].tolist(), backend))
     return results, q[:int(tried)]
+
+
+# ---------------------------------------------------------------------------
+# The continuation's corrector, compiled
+# ---------------------------------------------------------------------------
+
+@jit(inline="always")
+def _eliminate(lu, piv, v, delta, cx, f, g, out):
+    """Keller's block elimination of [[F_x, F_p], [c_xᵀ, c_p]] (out, y) = (f, g), v = F_x⁻¹ F_p,
+    delta = c_p − c_x·v (as :meth:`chutecli.numerics.continuation._Bordered._eliminate`); returns y."""
+    n = f.size
+    for i in range(n):
+        out[i] = f[i]
+    band_solve(lu, LOWER, UPPER, piv, out)
+    y = (g - np.dot(cx, out)) / delta
+    for i in range(n):
+        out[i] = out[i] - y * v[i]
+    return y
+
+
+@jit(inline="always")
+def _bordered_solve(ab, Fp, lu, piv, v, delta, cx, cp, f, g, out, work, r1):
+    """(out, y) solving the bordered system with one step of iterative refinement on the whole
+    system (:meth:`chutecli.numerics.continuation._Bordered.solve`, step for step); returns y."""
+    n = f.size
+    y = _eliminate(lu, piv, v, delta, cx, f, g, out)
+    band_matvec(ab, LOWER, UPPER, out, r1)
+    for i in range(n):
+        r1[i] = f[i] - r1[i] - Fp[i] * y
+    r2 = g - np.dot(cx, out) - cp * y
+    dy = _eliminate(lu, piv, v, delta, cx, r1, r2, work)
+    for i in range(n):
+        out[i] = out[i] + work[i]
+    return y + dy
+
+
+@jit
+def bordered_box(x0, p0, tx, tp, wx, pw, ds, xs, ps, h, w, P, tol, maxiter, want_tangent, x, tangent):
+    """Newton on the bordered system F(x, p) = 0, ⟨(ẋ, ṗ), (x − x0, p − p0)⟩_w = ds from (xs, ps):
+    :meth:`chutecli.numerics.continuation.Continuation.correct`, step for step, on the box
+    equations (force-balance surface, exact kink) with the depth A = e^p in the kernel.
+
+    The iterate goes to ``x``; with ``want_tangent``, ``tangent[:n]``, ``tangent[n]`` get the
+    solution of the last iteration's bordered matrix for the right-hand side (0, 1), what
+    :meth:`~chutecli.numerics.continuation.Continuation.step_from` makes the new tangent of
+    (unnormalised).  Returns (outcome, iterations, p): CONVERGED, LIMIT (corrector_maxiter
+    reached, or a non-finite residual, Jacobian or step: the Python corrector returns None on
+    each), or SINGULAR (a zero pivot or a zero Schur complement: the Python corrector then
+    falls back to a sparse LU, so the caller runs it).
+    """
+    n = x0.size
+    F = np.empty(n)
+    ab = np.empty((2 * UPPER + 1, n))
+    Fp = np.empty(n)
+    lu = np.empty((n, 2 * LOWER + UPPER + 1)).T  # Fortran order, as BandLU allocates it
+    piv = np.empty(n, dtype=np.int64)
+    cx = np.empty(n)
+    v = np.empty(n)
+    f = np.empty(n)
+    dx = np.empty(n)
+    work = np.empty(n)
+    r1 = np.empty(n)
+    no2 = np.empty((0, 0))
+    no1 = np.empty(0)
+    for i in range(n):
+        x[i] = xs[i]
+        cx[i] = wx[i] * tx[i]
+    p = ps
+    cp = pw * tp
+    delta = 1.0
+    for it in range(maxiter + 1):
+        Pi = with_depth(P, math.exp(p))
+        box(x, h, w, Pi, False, F, no2, no1)
+        g = 0.0
+        for i in range(n):
+            g += cx[i] * (x[i] - x0[i])
+        g = g + cp * (p - p0) - ds
+        if not _all_finite(F):
+            return LIMIT, it, p
+        if it > 0 and _max_abs(F) <= tol and abs(g) <= tol:
+            if want_tangent:
+                for i in range(n):
+                    f[i] = 0.0
+                tangent[n] = _bordered_solve(ab, Fp, lu, piv, v, delta, cx, cp, f, 1.0, dx, work, r1)
+                for i in range(n):
+                    tangent[i] = dx[i]
+            return CONVERGED, it, p
+        if it == maxiter:
+            return LIMIT, it, p
+        box(x, h, w, Pi, True, F, ab, Fp)
+        if not (_all_finite(F) and _all_finite(Fp)):
+            return LIMIT, it, p
+        for j in range(n):
+            for r in range(2 * UPPER + 1):
+                if not math.isfinite(ab[r, j]):
+                    return LIMIT, it, p
+        if band_factor(ab, LOWER, UPPER, lu, piv) != 0:
+            return SINGULAR, it, p
+        for i in range(n):
+            v[i] = Fp[i]
+        band_solve(lu, LOWER, UPPER, piv, v)
+        delta = cp - np.dot(cx, v)
+        if not math.isfinite(delta) or delta == 0.0:
+            return SINGULAR, it, p
+        for i in range(n):
+            f[i] = -F[i]
+        dp = _bordered_solve(ab, Fp, lu, piv, v, delta, cx, cp, f, -g, dx, work, r1)
+        if not (_all_finite(dx) and math.isfinite(dp)):
+            return LIMIT, it, p
+        for i in range(n):
+            x[i] = x[i] + dx[i]
+        p = p + dp
+    return LIMIT, maxiter, p
+
+
+def bordered_correct(x0, p0, tx, tp, weights, parameter_weight, ds, start, grid, prm, tol, maxiter,
+                     want_tangent=False):
+    """:func:`bordered_box` for a continuation corrector on the box equations of ``grid`` with the
+    parameters ``prm`` (any depth: p = ln A is the unknown).  ``start`` = (x, p) or None (the
+    predictor (x0, p0) + ds (ẋ, ṗ)).  Returns (x, p, iterations, (ṫ_x, ṫ_p) or None) when it
+    converged, None when the corrector failed as the Python one would (iteration limit, a
+    non-finite value), NotImplemented where the Python corrector must run (its sparse-LU
+    fallback for an exactly singular band; a complex division by zero in the kernel)."""
+    from .box import _check_size
+    from .physics import params
+
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    _check_size(x0, grid)
+    n = x0.size
+    if start is None:
+        xs, ps = x0 + ds * tx, p0 + ds * tp
+    else:
+        xs, ps = start
+    x = np.empty(n)
+    tangent = np.empty(n + 1)
+    try:
+        outcome, iterations, p = bordered_box(
+            x0, float(p0), np.ascontiguousarray(tx, dtype=float), float(tp),
+            np.ascontiguousarray(weights, dtype=float), float(parameter_weight), float(ds),
+            np.ascontiguousarray(xs, dtype=float), float(ps), grid.h, grid.cell_weight, params(prm),
+            float(tol), int(maxiter), bool(want_tangent), x, tangent)
+    except ZeroDivisionError:
+        return NotImplemented
+    if outcome == SINGULAR:
+        return NotImplemented
+    if outcome != CONVERGED:
+        return None
+    return x, float(p), int(iterations), ((tangent[:n], float(tangent[n])) if want_tangent else None)
