@@ -37,6 +37,8 @@ are the n-point state's.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..model.equations import volume_fraction_from_logit
@@ -178,7 +180,14 @@ class Level:
         border row e_p solves the same equations, in Python and undamped: this is ~10× cheaper
         per point, and converges where the undamped iteration cycles (the asymptotic surface's
         tail resolved on the clustered grid)."""
-        res = DiscreteProblem(self.family.parameters(float(p)), self.grid, self._newton).solve(x0)
+        problem = DiscreteProblem(self.family.parameters(float(p)), self.grid, self._newton)
+        res = problem.solve(x0)
+        if res.converged and res.iterations == 0:
+            # at least one Newton step, as the corrector takes (it tests convergence after a step): a start
+            # already within POINT_TOL is the previous point's state when two rows are the same point (a
+            # curve's start and its end on the range boundary); unrefined it was 1.8e-6 off in m_T*
+            problem.options = replace(self._newton, tol=0.5 * res.residual_norm)
+            res = problem.solve(x0)
         if not res.converged:
             return None
         return res.x, float(p), res.iterations
@@ -627,7 +636,6 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid
     and the grid with every cell halved (this module's docstring).  Rows gain ``extrapolated``;
     ``result.accuracy`` says what was done.  ``grid_points``: the n the trace was made with
     (default the case's; under the asymptotic surface the trace grid has more points, its cluster)."""
-    from dataclasses import replace
 
     ex = _Extrapolator(case, trace, trace_options, grid_points)
     corrected = {}
