@@ -200,7 +200,13 @@ class Level:
         return {"H_over_d": float(np.exp(p)), "m_T_star": float(f["holdup"]), "mdot_star": float(f["flow_rate"]),
                 "u_slip_star": float(u[0]), "nu_mean": float(np.trapezoid(nu, self.grid.Y))}
 
-    def carried(self, pt, grid, with_tangent=False, shift=None):
+    @staticmethod
+    def at_fixed_depth(pt) -> bool:
+        """Whether a traced point is re-converged at its own ln(H/d) (else on the normal plane): where the
+        curve moves with the depth, and a curve's end on the H/d range boundary (it stays on it) or a seed."""
+        return abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
+
+    def carried(self, pt, grid, with_tangent=False, shift=None, fixed_depth=None):
         """The traced point ``pt`` (on ``grid``) re-converged on this level: (x, p, iterations), or None.
 
         At fixed ln(H/d) where the curve moves with the depth, else on the hyperplane through the
@@ -208,12 +214,13 @@ class Level:
         its tangent and slopes on this level (to locate an event from), instead.  ``shift`` = (δx, δp):
         Newton starts from the carried point + shift (the previous point's difference between this
         level and the trace grid, which changes little from one point to the next) rather than
-        from the carried point itself; the point solved for is the same.
+        from the carried point itself; the point solved for is the same.  ``fixed_depth``: None
+        (:meth:`at_fixed_depth` decides), True (at the point's depth wherever it is).
         """
         x0 = carry(pt.x, grid, self.grid)
         t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
-        # a curve's end on the H/d range boundary stays on it, and a seed at its depth
-        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
+        if fixed_depth is None:
+            fixed_depth = self.at_fixed_depth(pt)
         if fixed_depth:
             res = self.at_depth(x0 if shift is None else x0 + shift[0], pt.p)
         else:
@@ -399,19 +406,33 @@ class _Extrapolator:
         return dict(finest), False, self.grids(ff)
 
     # --- curve points ------------------------------------------------------
-    def _carried(self, level, pt, shifts):
+    def _carried(self, level, pt, shifts, fixed_depth=None):
         """``pt`` re-converged on ``level`` from the first start that converges, (x, p, iterations) or None:
         the carried point + each shift of ``shifts`` in turn (None: the carried point itself).  Newton
         from the carried point alone can cycle where the asymptotic surface's tail is resolved on the
         clustered grid (smooth 16°, H/d 25–30: a 2-cycle of residuals 0.2, 3.7), from a nearby point's
-        shift it converges."""
+        shift it converges.  ``fixed_depth``: as :meth:`Level.carried`."""
         for i, shift in enumerate(shifts):
             if any(shift is s for s in shifts[:i]):
                 continue  # tried already
-            r = level.carried(pt, self.trace.grid, shift=shift)
+            r = level.carried(pt, self.trace.grid, shift=shift, fixed_depth=fixed_depth)
             if r is not None:
                 return r
         return None
+
+    def _carried_or_at_depth(self, level, pt, shifts):
+        """(:meth:`_carried` on ``level``, fixed) where ``fixed`` says the state is the one at the point's
+        depth: the undamped corrector on the normal plane found none from any start, and damped Newton
+        at fixed depth did (:meth:`Level.at_depth`).  Where the curve is not near an H/d turning point
+        that is as good a parametrisation of the curve, but another one: a row solved so keeps it on
+        every grid (the order check, the third grid).  On the asymptotic surface's clustered grids
+        (smooth 16°, H/d 26.5–30, |dp/ds| 0.115) the corrector failed from the carried point at 40 of
+        86 points on 321 and at 67 on 641 nodes, Newton at fixed depth converged at each in 3–9 steps."""
+        r = self._carried(level, pt, shifts)
+        if r is not None or Level.at_fixed_depth(pt):
+            return r, False
+        r = self._carried(level, pt, shifts, fixed_depth=True)
+        return r, r is not None
 
     def curve(self, k, curve):
         """{key: (values, extrapolated, grids)} for every point of one curve."""
@@ -421,22 +442,23 @@ class _Extrapolator:
             mid = self.base.quantities(pt.x, pt.p)
             fine_level, coarse_level = self.fine_points, self.coarse_points
             # the last shift that converged, kept across a failure (the shift changes slowly along a curve)
-            r = self._carried(fine_level, pt, [shift, None])
+            r, fixed = self._carried_or_at_depth(fine_level, pt, [shift, None])
             if r is None:
-                rows.append((pt, mid, None, None, None))
+                rows.append((pt, mid, None, None, None, False))
                 continue
             shift = (r[0] - carry(pt.x, grid, fine_level.grid), r[1] - pt.p)
             fine = fine_level.quantities(r[0], r[1])
             check = None
-            if i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
-                c = coarse_level.carried(pt, grid)
+            # a row at fixed depth off the normal plane is checked on its own, at its depth
+            if fixed or i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
+                c = coarse_level.carried(pt, grid, fixed_depth=fixed or None)
                 check = False if c is None else self._judge(coarse_level.quantities(c[0], c[1]), mid, fine,
                                                             POINT_QUANTITIES)
-            rows.append((pt, mid, fine, check, r))
+            rows.append((pt, mid, fine, check, r, fixed))
         # a point between two checks is trusted only if both pass; the others get the third grid
-        checks = [i for i, r in enumerate(rows) if r[3] is not None]
+        checks = [i for i, r in enumerate(rows) if r[3] is not None and not r[5]]
         out, shift = {}, None
-        for i, (pt, mid, fine, check, r_fine) in enumerate(rows):
+        for i, (pt, mid, fine, check, r_fine, fixed) in enumerate(rows):
             self.counts["points"] += 1
             where = f"curve {k}, H/d {mid['H_over_d']:.6g}"
             if fine is None:
@@ -444,9 +466,13 @@ class _Extrapolator:
                 self.reasons.append(f"{where}: no state on the {self.fine.n_points}-point "
                                     f"grid close by (values of N = {self.base.n_points})")
                 continue
-            before = max((j for j in checks if j <= i), default=None)
-            after = min((j for j in checks if j >= i), default=None)
-            if all(rows[j][3] for j in (before, after) if j is not None):
+            if fixed:
+                trusted = check
+            else:
+                before = max((j for j in checks if j <= i), default=None)
+                after = min((j for j in checks if j >= i), default=None)
+                trusted = all(rows[j][3] for j in (before, after) if j is not None)
+            if trusted:
                 out[row_key(k, pt.s)] = (extrapolate(mid, fine), True, self.grids(self.base, self.fine))
                 self.counts["points_extrapolated"] += 1
                 continue
@@ -455,7 +481,17 @@ class _Extrapolator:
             x0 = carry(pt.x, grid, ff.grid)
             # from the last point's shift on this grid, from the (2n − 1)-point state, from the carried point
             from_fine = (carry(r_fine[0], self.fine.grid, ff.grid) - x0, r_fine[1] - pt.p)
-            r = self._carried(ff, pt, [shift, from_fine, None])
+            starts = [shift, from_fine, None]
+            if fixed:
+                r = self._carried(ff, pt, starts, fixed_depth=True)
+            else:
+                r, fixed = self._carried_or_at_depth(ff, pt, starts)
+                if fixed:
+                    # the (2n − 1)-point state again at the point's depth, so that the three grids share it
+                    x_f = carry(pt.x, grid, self.fine_points.grid)
+                    r_f = self.fine_points.carried(pt, grid, shift=(r_fine[0] - x_f, 0.0), fixed_depth=True)
+                    fine = None if r_f is None else self.fine_points.quantities(r_f[0], r_f[1])
+                    r = r if fine is not None else None
             if r is None:
                 out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
                 self.reasons.append(f"{where}: no state on the {ff.n_points}-point grid close by "
