@@ -41,6 +41,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..model import free_surface
 from ..model.equations import volume_fraction_from_logit
 from ..numerics import discretisation as disc
 from ..numerics.continuation import Continuation, illinois
@@ -109,8 +110,31 @@ POINT_QUANTITIES = ("H_over_d", "m_T_star", "mdot_star", "u_slip_star", "nu_mean
 
 
 def carry(v, old: disc.Grid, new: disc.Grid):
-    """A state or tangent carried to another grid, linear in each of the five fields."""
-    return disc.join(*(np.interp(new.Y, old.Y, f) for f in disc.split(v)))
+    """A state or tangent carried to another grid, linear in each of the five fields (np.interp's values,
+    to round-off)."""
+    left, weight = _interpolation(old, new)
+    f = v.reshape(-1, disc.NFIELDS)
+    return (f[left] * (1.0 - weight) + f[left + 1] * weight).reshape(-1)
+
+
+_INTERPOLATIONS = {}
+
+
+def _interpolation(old: disc.Grid, new: disc.Grid):
+    """(left node, weight of the right one) for every node of ``new`` in the cells of ``old``, kept per pair
+    of grids: np.interp on five fields and the join cost more than a Newton step's arithmetic on the
+    finer grid, once per carried point (issue 15)."""
+    key = (id(old), id(new))
+    hit = _INTERPOLATIONS.get(key)
+    if hit is not None and hit[0] is old and hit[1] is new:
+        return hit[2]
+    Y0, Y = np.asarray(old.Y, dtype=float), np.asarray(new.Y, dtype=float)
+    left = np.clip(np.searchsorted(Y0, Y, side="right") - 1, 0, Y0.size - 2)
+    weight = np.clip((Y - Y0[left]) / (Y0[left + 1] - Y0[left]), 0.0, 1.0)[:, None]
+    if len(_INTERPOLATIONS) > 64:
+        _INTERPOLATIONS.clear()
+    _INTERPOLATIONS[key] = (old, new, (left, weight))
+    return left, weight
 
 
 class _Corrector(Continuation):
@@ -127,7 +151,6 @@ class _Corrector(Continuation):
 
     def __init__(self, problem, **options):
         super().__init__(problem, **options)
-        from ..model import free_surface
         from ..numerics import compiled
 
         self._compiled = (compiled.enabled() and free_surface.condition(problem.prm).compiled
@@ -170,6 +193,10 @@ class Level:
         self.cont = _Corrector(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
                                                  "tol": case.numerics.tolerance if tol is None else tol})
         self._newton = NewtonOptions(self.cont.opts["tol"], AT_DEPTH_MAXITER, case.numerics.lock_smoothing)
+        h = np.diff(self.grid.Y)
+        self._trapezium = np.concatenate([h, [0.0]]) / 2.0 + np.concatenate([[0.0], h]) / 2.0
+        self._tail = free_surface.condition(prm).has_tail
+        self._root_sin = float(np.sqrt(prm.sin_theta))
 
     def at_depth(self, x0, p):
         """The state at fixed ln(H/d) = ``p`` on this level from ``x0``: (x, p, iterations), or None.
@@ -193,12 +220,20 @@ class Level:
         return res.x, float(p), res.iterations
 
     def quantities(self, x, p):
-        """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d)."""
-        f = self.family.functionals(x, p)
-        u, _, _, _, z = disc.split(x)
+        """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d).
+
+        m_T* = A ∫ν dY and ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY by the trapezium rule (ChuteFamily.functionals,
+        to round-off: its weights once, one ν), plus the tail above Y = 1 of a surface that has one."""
+        u, z = x[0::disc.NFIELDS], x[4::disc.NFIELDS]
         nu = volume_fraction_from_logit(z, self.family.prm.nu0)
-        return {"H_over_d": float(np.exp(p)), "m_T_star": float(f["holdup"]), "mdot_star": float(f["flow_rate"]),
-                "u_slip_star": float(u[0]), "nu_mean": float(np.trapezoid(nu, self.grid.Y))}
+        nu_mean = float(self._trapezium @ nu)
+        A = float(np.exp(p))
+        if self._tail:
+            f = self.family.functionals(x, p)
+            holdup, flow = float(f["holdup"]), float(f["flow_rate"])
+        else:
+            holdup, flow = A * nu_mean, float(A**1.5 * self._root_sin * (self._trapezium @ (nu * u)))
+        return {"H_over_d": A, "m_T_star": holdup, "mdot_star": flow, "u_slip_star": float(u[0]), "nu_mean": nu_mean}
 
     @staticmethod
     def at_fixed_depth(pt) -> bool:
