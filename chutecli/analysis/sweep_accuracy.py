@@ -44,7 +44,7 @@ import numpy as np
 from ..model import free_surface
 from ..model.equations import volume_fraction_from_logit
 from ..numerics import discretisation as disc
-from ..numerics.continuation import Continuation, illinois
+from ..numerics.continuation import Continuation, Point, illinois
 from ..numerics.family import ChuteFamily
 from ..numerics.grids import ORDER, trace_grid
 from ..numerics.steady import DiscreteProblem, NewtonOptions
@@ -586,13 +586,29 @@ class _Extrapolator:
         return (q["m_T_star"] + dq * pt.slopes["holdup"] * per_flow,
                 q["H_over_d"] * float(np.exp(dq * pt.slopes["parameter"] * per_flow)))
 
-    def _located_at_feed(self, level, pt, target):
-        """(m_T*, H/d) on ``level``'s curve where ṁ* = ``target``, located there from the trace-grid point ``pt``."""
+    def _located_at_feed(self, level, pt, target, after=None):
+        """(m_T*, H/d, the Point) on ``level``'s curve where ṁ* = ``target``, located there from the trace-grid
+        point ``pt`` (as the trace grid's own is: by Newton in arclength along the curve).
+
+        Where from: ``after``, the state this level located at the feed before (the landing state, for
+        the overshoot one: the trace grid locates it from its landing state too), else the carried
+        ``pt`` corrected onto the normal plane with its tangent in one compiled call (a corrector step
+        of arclength 0).  The point a level is located from only starts the search: the state found
+        satisfies ṁ* = ``target`` to JUMP_LEVEL_TOL wherever it started.  Should that fail, from
+        ``pt`` re-converged as a curve point (:meth:`Level.carried`)."""
         if level is self.base:
-            return self._at_feed(level, pt, target)
-        q = level.carried(pt, self.trace.grid, with_tangent=True)
-        q = None if q is None else level.located(q, "flow_rate", target, level_tol=JUMP_LEVEL_TOL)
-        return None if q is None else (q.values["holdup"], float(np.exp(q.p)))
+            return (*self._at_feed(level, pt, target), None)
+        grid = self.trace.grid
+        starts = [lambda: after] if after is not None else \
+            [lambda: level.cont.step_from(Point(carry(pt.x, grid, level.grid), pt.p,
+                                                carry(pt.tangent_x, grid, level.grid), pt.tangent_p, pt.s), 0.0)]
+        starts.append(lambda: level.carried(pt, grid, with_tangent=True))
+        for start in starts:
+            q = start()
+            q = None if q is None else level.located(q, "flow_rate", target, level_tol=JUMP_LEVEL_TOL)
+            if q is not None:
+                return q.values["holdup"], float(np.exp(q.p)), q
+        return None
 
     def _jump_values(self, level, origin, landing, near, targets, exact=False):
         """A jump's numbers on ``level`` from its fold ``origin`` located there, or None.  The landing
@@ -605,9 +621,15 @@ class _Extrapolator:
         v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
         at_feed = self._located_at_feed if exact else self._at_feed
         if landing is not None:
-            states = [at_feed(level, pt, target) for pt, target in zip(landing, targets(q0)) if pt is not None]
-            if any(st is None for st in states):
-                return None
+            states, after = [], None
+            for pt, target in zip(landing, targets(q0)):
+                if pt is None:
+                    continue
+                st = at_feed(level, pt, target, after) if exact else at_feed(level, pt, target)
+                if st is None:
+                    return None
+                states.append(st)
+                after = st[2] if exact else None
             v.update(m_T_star_to=states[0][0], H_over_d_to=states[0][1])
             if len(states) == 2:
                 v["m_T_star_beyond"] = states[1][0]
