@@ -137,6 +137,29 @@ def _interpolation(old: disc.Grid, new: disc.Grid):
     return left, weight
 
 
+class _Family(ChuteFamily):
+    """The chute family on one level, its functionals by the level's trapezium weights where the surface
+    has no tail (ChuteFamily.functionals to round-off, complex-safe): every Point made while locating on
+    a finer grid evaluates them twice, once with a complex step, and numpy's trapezoid with its
+    differences and one ν per functional cost as much as a compiled Newton step there (issue 15)."""
+
+    def __init__(self, prm, grid, smoothing=0.0):
+        super().__init__(prm, grid, smoothing)
+        h = np.diff(grid.Y)
+        self.trapezium = np.concatenate([h, [0.0]]) / 2.0 + np.concatenate([[0.0], h]) / 2.0
+        self.has_tail = free_surface.condition(prm).has_tail
+        self.root_sin = float(np.sqrt(prm.sin_theta))
+
+    def functionals(self, x, p):
+        if self.has_tail:
+            return super().functionals(x, p)
+        nu = volume_fraction_from_logit(x[..., 4::disc.NFIELDS], self.prm.nu0)
+        A = np.exp(p)
+        return {"holdup": A * (nu @ self.trapezium),
+                "flow_rate": A**1.5 * self.root_sin * ((nu * x[..., 0::disc.NFIELDS]) @ self.trapezium),
+                "ln_T_top": x[..., -4]}
+
+
 class _Corrector(Continuation):
     """The continuation on one level, its corrector compiled where the kernels cover the family
     (:func:`chutecli.numerics.compiled.newton.bordered_correct`: the force-balance surface, the
@@ -189,14 +212,10 @@ class Level:
     def __init__(self, case, prm, n_trace, n_points, trace_options=None, tol=None):
         self.n_points = int(n_points)
         self.grid = trace_grid(case, self.n_points, (n_trace - 1) / (self.n_points - 1))
-        self.family = ChuteFamily(prm, self.grid, case.numerics.lock_smoothing)
+        self.family = _Family(prm, self.grid, case.numerics.lock_smoothing)
         self.cont = _Corrector(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
                                                  "tol": case.numerics.tolerance if tol is None else tol})
         self._newton = NewtonOptions(self.cont.opts["tol"], AT_DEPTH_MAXITER, case.numerics.lock_smoothing)
-        h = np.diff(self.grid.Y)
-        self._trapezium = np.concatenate([h, [0.0]]) / 2.0 + np.concatenate([[0.0], h]) / 2.0
-        self._tail = free_surface.condition(prm).has_tail
-        self._root_sin = float(np.sqrt(prm.sin_theta))
 
     def at_depth(self, x0, p):
         """The state at fixed ln(H/d) = ``p`` on this level from ``x0``: (x, p, iterations), or None.
@@ -226,13 +245,13 @@ class Level:
         to round-off: its weights once, one ν), plus the tail above Y = 1 of a surface that has one."""
         u, z = x[0::disc.NFIELDS], x[4::disc.NFIELDS]
         nu = volume_fraction_from_logit(z, self.family.prm.nu0)
-        nu_mean = float(self._trapezium @ nu)
+        nu_mean = float(self.family.trapezium @ nu)
         A = float(np.exp(p))
-        if self._tail:
+        if self.family.has_tail:
             f = self.family.functionals(x, p)
             holdup, flow = float(f["holdup"]), float(f["flow_rate"])
         else:
-            holdup, flow = A * nu_mean, float(A**1.5 * self._root_sin * (self._trapezium @ (nu * u)))
+            holdup, flow = A * nu_mean, float(A**1.5 * self.family.root_sin * (self.family.trapezium @ (nu * u)))
         return {"H_over_d": A, "m_T_star": holdup, "mdot_star": flow, "u_slip_star": float(u[0]), "nu_mean": nu_mean}
 
     @staticmethod
