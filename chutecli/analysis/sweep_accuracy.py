@@ -47,7 +47,8 @@ from ..numerics import discretisation as disc
 from ..numerics.continuation import Continuation, Point, illinois
 from ..numerics.family import ChuteFamily
 from ..numerics.grids import ORDER, trace_grid
-from ..numerics.steady import DiscreteProblem, NewtonOptions
+from ..numerics.newton import NEWTON_DEFAULTS
+from ..numerics.steady import DiscreteProblem, NewtonOptions, max_step
 from ..tracing import TRACE_DEFAULTS
 from .branches import crossing, multiplicity_intervals, split_branches
 
@@ -217,23 +218,34 @@ class Level:
                                                  "tol": case.numerics.tolerance if tol is None else tol})
         self._newton = NewtonOptions(self.cont.opts["tol"], AT_DEPTH_MAXITER, case.numerics.lock_smoothing)
 
+    def _newton_solve(self, prm, x0, options):
+        """DiscreteProblem(prm, grid, options).solve(x0), straight to the compiled loop where the surface is
+        compiled (a DiscreteProblem builds the numpy path's Jacobian colouring for its N first: ~0.2 s
+        once per grid size and process, which that loop does not use)."""
+        if self.cont._compiled:
+            from ..numerics.compiled import newton as compiled_newton
+
+            res = compiled_newton.solve(x0, self.grid, prm, options.tol, options.maxiter, max_step(self.grid.n_points),
+                                        NEWTON_DEFAULTS["min_damping"], backend="compiled")
+            if res is not None:
+                return res
+        return DiscreteProblem(prm, self.grid, options).solve(x0)
+
     def at_depth(self, x0, p):
         """The state at fixed ln(H/d) = ``p`` on this level from ``x0``: (x, p, iterations), or None.
 
         Damped Newton at that depth (:meth:`chutecli.numerics.steady.DiscreteProblem.solve`: the
         compiled loop where it applies, step halving on the residual norm), to this level's
         tolerance on the same scaled residual as the corrector's.  The bordered corrector with the
-        border row e_p solves the same equations, in Python and undamped: this is ~10× cheaper
-        per point, and converges where the undamped iteration cycles (the asymptotic surface's
-        tail resolved on the clustered grid)."""
-        problem = DiscreteProblem(self.family.parameters(float(p)), self.grid, self._newton)
-        res = problem.solve(x0)
+        border row e_p solves the same equations undamped; this one converges where that cycles
+        (the asymptotic surface's tail resolved on the clustered grid) and skips the border."""
+        prm = self.family.parameters(float(p))
+        res = self._newton_solve(prm, x0, self._newton)
         if res.converged and res.iterations == 0:
             # at least one Newton step, as the corrector takes (it tests convergence after a step): a start
             # already within POINT_TOL is the previous point's state when two rows are the same point (a
             # curve's start and its end on the range boundary); unrefined it was 1.8e-6 off in m_T*
-            problem.options = replace(self._newton, tol=0.5 * res.residual_norm)
-            res = problem.solve(x0)
+            res = self._newton_solve(prm, x0, replace(self._newton, tol=0.5 * res.residual_norm))
         if not res.converged:
             return None
         return res.x, float(p), res.iterations
@@ -509,7 +521,9 @@ class _Extrapolator:
                 check = False if c is None else self._judge(coarse_level.quantities(c[0], c[1]), mid, fine,
                                                             POINT_QUANTITIES)
             rows.append((pt, mid, fine, check, r, fixed))
-        # a point between two checks is trusted only if both pass; the others get the third grid
+        # a point between two checks is trusted only if both pass (its own check passing is not enough: next
+        # to a failed one the coarse grid's estimate is not reliable, rough 19° at N = 41: estimated ≤ 2e-5,
+        # 4e-5 from Romberg's value); the others get the third grid
         checks = [i for i, r in enumerate(rows) if r[3] is not None and not r[5]]
         out, shift = {}, None
         for i, (pt, mid, fine, check, r_fine, fixed) in enumerate(rows):
