@@ -13,7 +13,10 @@ matched with a point of the finer curve:
   and at a curve's end on the H/d range boundary,
   and on the hyperplane through it normal to its tangent near an H/d turning
   point (where a solve at fixed depth is ill-conditioned or has no solution);
-  then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth);
+  then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth).
+  Where the normal-plane corrector finds no state from any start (it is undamped; under the
+  asymptotic surface it cycles on the clustered grids), the point is solved at its own depth by
+  damped Newton instead, on every grid of its row, and gets its own order check;
 - a fold or extremum (an event: dp/ds, dṁ*/ds or dm_T*/ds = 0) is located
   again on the fine curve, and its H/d, m_T*, ṁ* extrapolated;
 - a jump is recomputed on the fine curve (the fold it starts from, the state
@@ -33,6 +36,13 @@ the order (the same check), its values are Romberg's second step
 false).  A row's ``grids`` names the grids its values come from ("161/321",
 "161/321/641", or one grid's N).  The point's own locked fraction and regime
 are the n-point state's.
+
+Cost (issue 15): at fixed depth a damped Newton solve at that depth (the compiled loop of
+:mod:`chutecli.numerics.compiled.newton`), on the normal plane and while locating, the
+continuation's bordered corrector compiled (:class:`_Corrector`, the same iteration to round-off);
+the carried states, the levels' functionals and a jump's overshoot state (located from that grid's
+landing state, as on the trace grid) are arranged so that the Python around the kernels costs
+little next to their arithmetic on the finer grid.
 """
 
 from __future__ import annotations

@@ -454,7 +454,11 @@ def bordered_box(x0, p0, tx, tp, wx, pw, ds, xs, ps, h, w, P, tol, maxiter, want
     delta = 1.0
     for it in range(maxiter + 1):
         Pi = with_depth(P, math.exp(p))
-        box(x, h, w, Pi, False, F, no2, no1)
+        # at the start the Jacobian's call below gives the residual too (no convergence test before a step)
+        if it > 0:
+            box(x, h, w, Pi, False, F, no2, no1)
+        else:
+            box(x, h, w, Pi, True, F, ab, Fp)
         g = 0.0
         for i in range(n):
             g += cx[i] * (x[i] - x0[i])
@@ -471,7 +475,8 @@ def bordered_box(x0, p0, tx, tp, wx, pw, ds, xs, ps, h, w, P, tol, maxiter, want
             return CONVERGED, it, p
         if it == maxiter:
             return LIMIT, it, p
-        box(x, h, w, Pi, True, F, ab, Fp)
+        if it > 0:
+            box(x, h, w, Pi, True, F, ab, Fp)
         if not (_all_finite(F) and _all_finite(Fp)):
             return LIMIT, it, p
         for j in range(n):
