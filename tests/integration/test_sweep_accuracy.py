@@ -200,13 +200,14 @@ def test_error_estimate_is_the_h4_error_of_one_richardson_step():
     assert sa.error_estimate(*_expansion(0.3, 0.0), ["q"]) <= 1e-15  # pure h²: nothing left
 
 
-#: Rows the sweep does not extrapolate, known and not fixed, as (points, events, jumps): smooth 16° under the
-#: asymptotic surface (clustered grids), H/d 5–30: at H/d 27.4 and 28.9 no state on 321 points, at H/d 29.1,
-#: 29.2 and 29.8 none on 641 (Newton cycles from every start tried, Extrapolator._carried); they carry one finer
-#: grid's values, flagged.  Every row that failed the order check against 81 points before (rough 19°: 102 points,
-#: 1 event, 2 jumps; smooth 17°: the jump at mdot* 707.7 near a cusp; the asymptotic surface: 37 points) is now
-#: Romberg-extrapolated from 161/321/641.
-NOT_EXTRAPOLATED = {("smooth", 16.0, ("model.free_surface=asymptotic",)): (5, 0, 0)}
+#: Rows the sweep does not extrapolate, known and not fixed, as (points, events, jumps), by (base, θ, overrides):
+#: none.  Smooth 16° under the asymptotic surface (clustered grids), H/d 5–30, had 5 points flagged (at H/d 27.4
+#: and 28.9 no state on 321 points, at H/d 29.1, 29.2 and 29.8 none on 641: the undamped normal-plane corrector
+#: cycles from every start tried); they are now solved at their depth by damped Newton on every grid of the row
+#: (Extrapolator._carried_or_at_depth).  Every row that failed the order check against 81 points before (rough
+#: 19°: 102 points, 1 event, 2 jumps; smooth 17°: the jump at mdot* 707.7 near a cusp; the asymptotic surface:
+#: 37 points) is Romberg-extrapolated from 161/321/641.
+NOT_EXTRAPOLATED = {}
 
 BENCHMARK_SWEEP = [("smooth", th, (1.0, 60.0), ()) for th in (15.0, 15.5, 16.0, 16.5, 17.0, 17.5, 18.0)]
 OTHERS = [
