@@ -13,7 +13,10 @@ matched with a point of the finer curve:
   and at a curve's end on the H/d range boundary,
   and on the hyperplane through it normal to its tangent near an H/d turning
   point (where a solve at fixed depth is ill-conditioned or has no solution);
-  then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth);
+  then H/d, m_T*, ṁ*, u*_slip and ν̄ are extrapolated (H/d is unchanged at fixed depth).
+  Where the normal-plane corrector finds no state from any start (it is undamped; under the
+  asymptotic surface it cycles on the clustered grids), the point is solved at its own depth by
+  damped Newton instead, on every grid of its row, and gets its own order check;
 - a fold or extremum (an event: dp/ds, dṁ*/ds or dm_T*/ds = 0) is located
   again on the fine curve, and its H/d, m_T*, ṁ* extrapolated;
 - a jump is recomputed on the fine curve (the fold it starts from, the state
@@ -33,17 +36,29 @@ the order (the same check), its values are Romberg's second step
 false).  A row's ``grids`` names the grids its values come from ("161/321",
 "161/321/641", or one grid's N).  The point's own locked fraction and regime
 are the n-point state's.
+
+Cost (issue 15): at fixed depth a damped Newton solve at that depth (the compiled loop of
+:mod:`chutecli.numerics.compiled.newton`), on the normal plane and while locating, the
+continuation's bordered corrector compiled (:class:`_Corrector`, the same iteration to round-off);
+the carried states, the levels' functionals and a jump's overshoot state (located from that grid's
+landing state, as on the trace grid) are arranged so that the Python around the kernels costs
+little next to their arithmetic on the finer grid.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from ..model import free_surface
 from ..model.equations import volume_fraction_from_logit
 from ..numerics import discretisation as disc
-from ..numerics.continuation import Continuation, illinois
+from ..numerics.continuation import Continuation, Point, illinois
 from ..numerics.family import ChuteFamily
 from ..numerics.grids import ORDER, trace_grid
+from ..numerics.newton import NEWTON_DEFAULTS
+from ..numerics.steady import DiscreteProblem, NewtonOptions, max_step
 from ..tracing import TRACE_DEFAULTS
 from .branches import crossing, multiplicity_intervals, split_branches
 
@@ -95,13 +110,111 @@ LEVEL_TOL = 1e-12
 #: only differences between grids (≥ 1e-6 relative), and one Newton step fewer halves what locating costs.
 JUMP_LEVEL_TOL = 1e-10
 
+#: Iterations allowed to the damped Newton that re-converges a point at fixed depth on another grid
+#: (:meth:`Level.at_depth`): the bordered corrector's 8 (TRACE_DEFAULTS), and a few for step halving.
+#: Few on purpose: from the carried state Newton converges in 1–3; one that needs many has left the
+#: point's neighbourhood (another state at the same depth may be there), and the row says so.
+AT_DEPTH_MAXITER = 12
+
 #: The quantities extrapolated at a curve point (CSV column → value on a level).
 POINT_QUANTITIES = ("H_over_d", "m_T_star", "mdot_star", "u_slip_star", "nu_mean")
 
 
 def carry(v, old: disc.Grid, new: disc.Grid):
-    """A state or tangent carried to another grid, linear in each of the five fields."""
-    return disc.join(*(np.interp(new.Y, old.Y, f) for f in disc.split(v)))
+    """A state or tangent carried to another grid, linear in each of the five fields (np.interp's values,
+    to round-off)."""
+    left, weight = _interpolation(old, new)
+    f = v.reshape(-1, disc.NFIELDS)
+    return (f[left] * (1.0 - weight) + f[left + 1] * weight).reshape(-1)
+
+
+_INTERPOLATIONS = {}
+
+
+def _interpolation(old: disc.Grid, new: disc.Grid):
+    """(left node, weight of the right one) for every node of ``new`` in the cells of ``old``, kept per pair
+    of grids: np.interp on five fields and the join cost more than a Newton step's arithmetic on the
+    finer grid, once per carried point (issue 15)."""
+    key = (id(old), id(new))
+    hit = _INTERPOLATIONS.get(key)
+    if hit is not None and hit[0] is old and hit[1] is new:
+        return hit[2]
+    Y0, Y = np.asarray(old.Y, dtype=float), np.asarray(new.Y, dtype=float)
+    left = np.clip(np.searchsorted(Y0, Y, side="right") - 1, 0, Y0.size - 2)
+    weight = np.clip((Y - Y0[left]) / (Y0[left + 1] - Y0[left]), 0.0, 1.0)[:, None]
+    if len(_INTERPOLATIONS) > 64:
+        _INTERPOLATIONS.clear()
+    _INTERPOLATIONS[key] = (old, new, (left, weight))
+    return left, weight
+
+
+class _Family(ChuteFamily):
+    """The chute family on one level, its functionals by the level's trapezium weights where the surface
+    has no tail (ChuteFamily.functionals to round-off, complex-safe): every Point made while locating on
+    a finer grid evaluates them twice, once with a complex step, and numpy's trapezoid with its
+    differences and one ν per functional cost as much as a compiled Newton step there (issue 15)."""
+
+    def __init__(self, prm, grid, smoothing=0.0):
+        super().__init__(prm, grid, smoothing)
+        h = np.diff(grid.Y)
+        self.trapezium = np.concatenate([h, [0.0]]) / 2.0 + np.concatenate([[0.0], h]) / 2.0
+        self.has_tail = free_surface.condition(prm).has_tail
+        self.root_sin = float(np.sqrt(prm.sin_theta))
+
+    def functionals(self, x, p):
+        if self.has_tail:
+            return super().functionals(x, p)
+        nu = volume_fraction_from_logit(x[..., 4::disc.NFIELDS], self.prm.nu0)
+        A = np.exp(p)
+        return {"holdup": A * (nu @ self.trapezium),
+                "flow_rate": A**1.5 * self.root_sin * ((nu * x[..., 0::disc.NFIELDS]) @ self.trapezium),
+                "ln_T_top": x[..., -4]}
+
+
+class _Corrector(Continuation):
+    """The continuation on one level, its corrector compiled where the kernels cover the family
+    (:func:`chutecli.numerics.compiled.newton.bordered_correct`: the force-balance surface, the
+    exact kink): the same Newton iteration on the same bordered system, step for step, to
+    round-off.  Re-converging a traced point on another grid and locating an event or a level
+    there are a few corrector solves each, and in Python the loop around the kernels (dispatch,
+    the bordered elimination's small arrays) cost as much as the kernels (issue 15).  Elsewhere,
+    and where the kernel meets an exactly singular band, :class:`Continuation`'s own corrector.
+
+    ``correct`` returns ``lin`` None from the compiled path: the new tangent is the kernel's
+    (:meth:`step_from`), nothing else here reads it."""
+
+    def __init__(self, problem, **options):
+        super().__init__(problem, **options)
+        from ..numerics import compiled
+
+        self._compiled = (compiled.enabled() and free_surface.condition(problem.prm).compiled
+                          and problem.smoothing == 0.0)
+
+    def _kernel(self, x0, p0, tx, tp, ds, w, start, want_tangent):
+        if not self._compiled:
+            return NotImplemented
+        from ..numerics.compiled.newton import bordered_correct
+
+        opts = self.opts
+        return bordered_correct(x0, p0, tx, tp, w, opts["parameter_weight"], ds, start, self.problem.grid,
+                                self.problem.prm, opts["tol"], opts["corrector_maxiter"], want_tangent)
+
+    def correct(self, x0, p0, tx, tp, ds, w, start=None):
+        res = self._kernel(x0, p0, tx, tp, ds, w, start, False)
+        if res is NotImplemented:
+            return super().correct(x0, p0, tx, tp, ds, w, start)
+        return None if res is None else (*res[:3], None)
+
+    def step_from(self, pt, ds):
+        w = self._w(pt.x, pt.p)
+        res = self._kernel(pt.x, pt.p, pt.tangent_x, pt.tangent_p, ds, w, None, True)
+        if res is NotImplemented:
+            return super().step_from(pt, ds)
+        if res is None:
+            return None
+        x, p, its, tangent = res
+        tx, tp = self._normalise(*tangent, w, (pt.tangent_x, pt.tangent_p))
+        return self.point(x, p, tx, tp, pt.s + ds, its)
 
 
 class Level:
@@ -110,19 +223,66 @@ class Level:
     def __init__(self, case, prm, n_trace, n_points, trace_options=None, tol=None):
         self.n_points = int(n_points)
         self.grid = trace_grid(case, self.n_points, (n_trace - 1) / (self.n_points - 1))
-        self.family = ChuteFamily(prm, self.grid, case.numerics.lock_smoothing)
-        self.cont = Continuation(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
+        self.family = _Family(prm, self.grid, case.numerics.lock_smoothing)
+        self.cont = _Corrector(self.family, **{**TRACE_DEFAULTS, **(trace_options or {}),
                                                  "tol": case.numerics.tolerance if tol is None else tol})
+        self._newton = NewtonOptions(self.cont.opts["tol"], AT_DEPTH_MAXITER, case.numerics.lock_smoothing)
+
+    def _newton_solve(self, prm, x0, options):
+        """DiscreteProblem(prm, grid, options).solve(x0), straight to the compiled loop where the surface is
+        compiled (a DiscreteProblem builds the numpy path's Jacobian colouring for its N first: ~0.2 s
+        once per grid size and process, which that loop does not use)."""
+        if self.cont._compiled:
+            from ..numerics.compiled import newton as compiled_newton
+
+            res = compiled_newton.solve(x0, self.grid, prm, options.tol, options.maxiter, max_step(self.grid.n_points),
+                                        NEWTON_DEFAULTS["min_damping"], backend="compiled")
+            if res is not None:
+                return res
+        return DiscreteProblem(prm, self.grid, options).solve(x0)
+
+    def at_depth(self, x0, p):
+        """The state at fixed ln(H/d) = ``p`` on this level from ``x0``: (x, p, iterations), or None.
+
+        Damped Newton at that depth (:meth:`chutecli.numerics.steady.DiscreteProblem.solve`: the
+        compiled loop where it applies, step halving on the residual norm), to this level's
+        tolerance on the same scaled residual as the corrector's.  The bordered corrector with the
+        border row e_p solves the same equations undamped; this one converges where that cycles
+        (the asymptotic surface's tail resolved on the clustered grid) and skips the border."""
+        prm = self.family.parameters(float(p))
+        res = self._newton_solve(prm, x0, self._newton)
+        if res.converged and res.iterations == 0:
+            # at least one Newton step, as the corrector takes (it tests convergence after a step): a start
+            # already within POINT_TOL is the previous point's state when two rows are the same point (a
+            # curve's start and its end on the range boundary); unrefined it was 1.8e-6 off in m_T*
+            res = self._newton_solve(prm, x0, replace(self._newton, tol=0.5 * res.residual_norm))
+        if not res.converged:
+            return None
+        return res.x, float(p), res.iterations
 
     def quantities(self, x, p):
-        """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d)."""
-        f = self.family.functionals(x, p)
-        u, _, _, _, z = disc.split(x)
-        nu = volume_fraction_from_logit(z, self.family.prm.nu0)
-        return {"H_over_d": float(np.exp(p)), "m_T_star": float(f["holdup"]), "mdot_star": float(f["flow_rate"]),
-                "u_slip_star": float(u[0]), "nu_mean": float(np.trapezoid(nu, self.grid.Y))}
+        """H/d, m_T*, ṁ*, u*_slip = u*(0) and ν̄ = ∫ν dY of state ``x`` at p = ln(H/d).
 
-    def carried(self, pt, grid, with_tangent=False, shift=None):
+        m_T* = A ∫ν dY and ṁ* = A^{3/2} (sinθ)^½ ∫ν u* dY by the trapezium rule (ChuteFamily.functionals,
+        to round-off: its weights once, one ν), plus the tail above Y = 1 of a surface that has one."""
+        u, z = x[0::disc.NFIELDS], x[4::disc.NFIELDS]
+        nu = volume_fraction_from_logit(z, self.family.prm.nu0)
+        nu_mean = float(self.family.trapezium @ nu)
+        A = float(np.exp(p))
+        if self.family.has_tail:
+            f = self.family.functionals(x, p)
+            holdup, flow = float(f["holdup"]), float(f["flow_rate"])
+        else:
+            holdup, flow = A * nu_mean, float(A**1.5 * self.family.root_sin * (self.family.trapezium @ (nu * u)))
+        return {"H_over_d": A, "m_T_star": holdup, "mdot_star": flow, "u_slip_star": float(u[0]), "nu_mean": nu_mean}
+
+    @staticmethod
+    def at_fixed_depth(pt) -> bool:
+        """Whether a traced point is re-converged at its own ln(H/d) (else on the normal plane): where the
+        curve moves with the depth, and a curve's end on the H/d range boundary (it stays on it) or a seed."""
+        return abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
+
+    def carried(self, pt, grid, with_tangent=False, shift=None, fixed_depth=None):
         """The traced point ``pt`` (on ``grid``) re-converged on this level: (x, p, iterations), or None.
 
         At fixed ln(H/d) where the curve moves with the depth, else on the hyperplane through the
@@ -130,18 +290,21 @@ class Level:
         its tangent and slopes on this level (to locate an event from), instead.  ``shift`` = (δx, δp):
         Newton starts from the carried point + shift (the previous point's difference between this
         level and the trace grid, which changes little from one point to the next) rather than
-        from the carried point itself; the point solved for is the same.
+        from the carried point itself; the point solved for is the same.  ``fixed_depth``: None
+        (:meth:`at_fixed_depth` decides), True (at the point's depth wherever it is).
         """
         x0 = carry(pt.x, grid, self.grid)
         t0 = carry(pt.tangent_x, grid, self.grid), pt.tangent_p
-        # a curve's end on the H/d range boundary stays on it, and a seed at its depth
-        fixed_depth = abs(pt.tangent_p) >= FIXED_DEPTH_SLOPE or pt.kind in ("boundary", "start")
-        tx, tp = (np.zeros_like(x0), 1.0) if fixed_depth else t0
-        start = None if shift is None else (x0 + shift[0], pt.p + (0.0 if fixed_depth else shift[1]))
-        res = self.cont.correct(x0, pt.p, tx, tp, 0.0, self.family.weights(x0, pt.p), start)
+        if fixed_depth is None:
+            fixed_depth = self.at_fixed_depth(pt)
+        if fixed_depth:
+            res = self.at_depth(x0 if shift is None else x0 + shift[0], pt.p)
+        else:
+            start = None if shift is None else (x0 + shift[0], pt.p + shift[1])
+            res = self.cont.correct(x0, pt.p, *t0, 0.0, self.family.weights(x0, pt.p), start)
         if res is None:
             return None
-        x, p, its, _ = res
+        x, p, its = res[:3]
         if not with_tangent:
             return x, p, its
         return self.cont.point(x, p, *self.cont.tangent(x, p, t0), pt.s, its)
@@ -319,19 +482,33 @@ class _Extrapolator:
         return dict(finest), False, self.grids(ff)
 
     # --- curve points ------------------------------------------------------
-    def _carried(self, level, pt, shifts):
+    def _carried(self, level, pt, shifts, fixed_depth=None):
         """``pt`` re-converged on ``level`` from the first start that converges, (x, p, iterations) or None:
         the carried point + each shift of ``shifts`` in turn (None: the carried point itself).  Newton
         from the carried point alone can cycle where the asymptotic surface's tail is resolved on the
         clustered grid (smooth 16°, H/d 25–30: a 2-cycle of residuals 0.2, 3.7), from a nearby point's
-        shift it converges."""
+        shift it converges.  ``fixed_depth``: as :meth:`Level.carried`."""
         for i, shift in enumerate(shifts):
             if any(shift is s for s in shifts[:i]):
                 continue  # tried already
-            r = level.carried(pt, self.trace.grid, shift=shift)
+            r = level.carried(pt, self.trace.grid, shift=shift, fixed_depth=fixed_depth)
             if r is not None:
                 return r
         return None
+
+    def _carried_or_at_depth(self, level, pt, shifts):
+        """(:meth:`_carried` on ``level``, fixed) where ``fixed`` says the state is the one at the point's
+        depth: the undamped corrector on the normal plane found none from any start, and damped Newton
+        at fixed depth did (:meth:`Level.at_depth`).  Where the curve is not near an H/d turning point
+        that is as good a parametrisation of the curve, but another one: a row solved so keeps it on
+        every grid (the order check, the third grid).  On the asymptotic surface's clustered grids
+        (smooth 16°, H/d 26.5–30, |dp/ds| 0.115) the corrector failed from the carried point at 40 of
+        86 points on 321 and at 67 on 641 nodes, Newton at fixed depth converged at each in 3–9 steps."""
+        r = self._carried(level, pt, shifts)
+        if r is not None or Level.at_fixed_depth(pt):
+            return r, False
+        r = self._carried(level, pt, shifts, fixed_depth=True)
+        return r, r is not None
 
     def curve(self, k, curve):
         """{key: (values, extrapolated, grids)} for every point of one curve."""
@@ -341,22 +518,25 @@ class _Extrapolator:
             mid = self.base.quantities(pt.x, pt.p)
             fine_level, coarse_level = self.fine_points, self.coarse_points
             # the last shift that converged, kept across a failure (the shift changes slowly along a curve)
-            r = self._carried(fine_level, pt, [shift, None])
+            r, fixed = self._carried_or_at_depth(fine_level, pt, [shift, None])
             if r is None:
-                rows.append((pt, mid, None, None, None))
+                rows.append((pt, mid, None, None, None, False))
                 continue
             shift = (r[0] - carry(pt.x, grid, fine_level.grid), r[1] - pt.p)
             fine = fine_level.quantities(r[0], r[1])
             check = None
-            if i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
-                c = coarse_level.carried(pt, grid)
+            # a row at fixed depth off the normal plane is checked on its own, at its depth
+            if fixed or i % ORDER_CHECK_EVERY == 0 or i == len(curve.points) - 1:
+                c = coarse_level.carried(pt, grid, fixed_depth=fixed or None)
                 check = False if c is None else self._judge(coarse_level.quantities(c[0], c[1]), mid, fine,
                                                             POINT_QUANTITIES)
-            rows.append((pt, mid, fine, check, r))
-        # a point between two checks is trusted only if both pass; the others get the third grid
-        checks = [i for i, r in enumerate(rows) if r[3] is not None]
+            rows.append((pt, mid, fine, check, r, fixed))
+        # a point between two checks is trusted only if both pass (its own check passing is not enough: next
+        # to a failed one the coarse grid's estimate is not reliable, rough 19° at N = 41: estimated ≤ 2e-5,
+        # 4e-5 from Romberg's value); the others get the third grid
+        checks = [i for i, r in enumerate(rows) if r[3] is not None and not r[5]]
         out, shift = {}, None
-        for i, (pt, mid, fine, check, r_fine) in enumerate(rows):
+        for i, (pt, mid, fine, check, r_fine, fixed) in enumerate(rows):
             self.counts["points"] += 1
             where = f"curve {k}, H/d {mid['H_over_d']:.6g}"
             if fine is None:
@@ -364,9 +544,13 @@ class _Extrapolator:
                 self.reasons.append(f"{where}: no state on the {self.fine.n_points}-point "
                                     f"grid close by (values of N = {self.base.n_points})")
                 continue
-            before = max((j for j in checks if j <= i), default=None)
-            after = min((j for j in checks if j >= i), default=None)
-            if all(rows[j][3] for j in (before, after) if j is not None):
+            if fixed:
+                trusted = check
+            else:
+                before = max((j for j in checks if j <= i), default=None)
+                after = min((j for j in checks if j >= i), default=None)
+                trusted = all(rows[j][3] for j in (before, after) if j is not None)
+            if trusted:
                 out[row_key(k, pt.s)] = (extrapolate(mid, fine), True, self.grids(self.base, self.fine))
                 self.counts["points_extrapolated"] += 1
                 continue
@@ -375,7 +559,17 @@ class _Extrapolator:
             x0 = carry(pt.x, grid, ff.grid)
             # from the last point's shift on this grid, from the (2n − 1)-point state, from the carried point
             from_fine = (carry(r_fine[0], self.fine.grid, ff.grid) - x0, r_fine[1] - pt.p)
-            r = self._carried(ff, pt, [shift, from_fine, None])
+            starts = [shift, from_fine, None]
+            if fixed:
+                r = self._carried(ff, pt, starts, fixed_depth=True)
+            else:
+                r, fixed = self._carried_or_at_depth(ff, pt, starts)
+                if fixed:
+                    # the (2n − 1)-point state again at the point's depth, so that the three grids share it
+                    x_f = carry(pt.x, grid, self.fine_points.grid)
+                    r_f = self.fine_points.carried(pt, grid, shift=(r_fine[0] - x_f, 0.0), fixed_depth=True)
+                    fine = None if r_f is None else self.fine_points.quantities(r_f[0], r_f[1])
+                    r = r if fine is not None else None
             if r is None:
                 out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
                 self.reasons.append(f"{where}: no state on the {ff.n_points}-point grid close by "
@@ -435,13 +629,29 @@ class _Extrapolator:
         return (q["m_T_star"] + dq * pt.slopes["holdup"] * per_flow,
                 q["H_over_d"] * float(np.exp(dq * pt.slopes["parameter"] * per_flow)))
 
-    def _located_at_feed(self, level, pt, target):
-        """(m_T*, H/d) on ``level``'s curve where ṁ* = ``target``, located there from the trace-grid point ``pt``."""
+    def _located_at_feed(self, level, pt, target, after=None):
+        """(m_T*, H/d, the Point) on ``level``'s curve where ṁ* = ``target``, located there from the trace-grid
+        point ``pt`` (as the trace grid's own is: by Newton in arclength along the curve).
+
+        Where from: ``after``, the state this level located at the feed before (the landing state, for
+        the overshoot one: the trace grid locates it from its landing state too), else the carried
+        ``pt`` corrected onto the normal plane with its tangent in one compiled call (a corrector step
+        of arclength 0).  The point a level is located from only starts the search: the state found
+        satisfies ṁ* = ``target`` to JUMP_LEVEL_TOL wherever it started.  Should that fail, from
+        ``pt`` re-converged as a curve point (:meth:`Level.carried`)."""
         if level is self.base:
-            return self._at_feed(level, pt, target)
-        q = level.carried(pt, self.trace.grid, with_tangent=True)
-        q = None if q is None else level.located(q, "flow_rate", target, level_tol=JUMP_LEVEL_TOL)
-        return None if q is None else (q.values["holdup"], float(np.exp(q.p)))
+            return (*self._at_feed(level, pt, target), None)
+        grid = self.trace.grid
+        starts = [lambda: after] if after is not None else \
+            [lambda: level.cont.step_from(Point(carry(pt.x, grid, level.grid), pt.p,
+                                                carry(pt.tangent_x, grid, level.grid), pt.tangent_p, pt.s), 0.0)]
+        starts.append(lambda: level.carried(pt, grid, with_tangent=True))
+        for start in starts:
+            q = start()
+            q = None if q is None else level.located(q, "flow_rate", target, level_tol=JUMP_LEVEL_TOL)
+            if q is not None:
+                return q.values["holdup"], float(np.exp(q.p)), q
+        return None
 
     def _jump_values(self, level, origin, landing, near, targets, exact=False):
         """A jump's numbers on ``level`` from its fold ``origin`` located there, or None.  The landing
@@ -454,9 +664,15 @@ class _Extrapolator:
         v = {"mdot_star": q0, "m_T_star_from": origin.values["holdup"], "H_over_d_from": float(np.exp(origin.p))}
         at_feed = self._located_at_feed if exact else self._at_feed
         if landing is not None:
-            states = [at_feed(level, pt, target) for pt, target in zip(landing, targets(q0)) if pt is not None]
-            if any(st is None for st in states):
-                return None
+            states, after = [], None
+            for pt, target in zip(landing, targets(q0)):
+                if pt is None:
+                    continue
+                st = at_feed(level, pt, target, after) if exact else at_feed(level, pt, target)
+                if st is None:
+                    return None
+                states.append(st)
+                after = st[2] if exact else None
             v.update(m_T_star_to=states[0][0], H_over_d_to=states[0][1])
             if len(states) == 2:
                 v["m_T_star_beyond"] = states[1][0]
@@ -556,7 +772,6 @@ def extrapolated_result(case, trace, result, overshoot, trace_options=None, grid
     and the grid with every cell halved (this module's docstring).  Rows gain ``extrapolated``;
     ``result.accuracy`` says what was done.  ``grid_points``: the n the trace was made with
     (default the case's; under the asymptotic surface the trace grid has more points, its cluster)."""
-    from dataclasses import replace
 
     ex = _Extrapolator(case, trace, trace_options, grid_points)
     corrected = {}
