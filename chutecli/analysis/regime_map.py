@@ -638,12 +638,15 @@ class Carrier:
     (None).
     """
 
-    def __init__(self, setup: MapSetup, loci, swept, conts, events, exact_at=()):
+    def __init__(self, setup: MapSetup, loci, swept, conts, events, exact_at=(), tracks=None):
         self.setup, self.loci, self.conts, self.events = setup, loci, conts, events
         self.swept = dict(swept)  # q → [StableBranch]
         self.splines = {L.index: LocusSpline(L) for L in loci}
         self.matches = {}  # (q_r, branch, "low"/"high") → (locus index, s) or None
-        self.tracks = {}  # (q_r, branch, which) → (qs, mdot, holdup) of the fixed-depth track
+        # (q_r, branch, which, left, right) → (qs, mdot, holdup) of the fixed-depth track from q_r to its swept
+        # neighbours: a function of those alone, so ``tracks`` may be shared by the Carriers of one map (each
+        # round of region sweeps makes a new one, and a track cost ~1 s)
+        self.tracks = {} if tracks is None else tracks
         self.exact_at = sorted(float(q) for q in exact_at)
         self._memo, self._track_splines = {}, {}
         span = setup.q_range[1] - setup.q_range[0]
@@ -679,14 +682,14 @@ class Carrier:
     def _track(self, r, br: StableBranch, which):
         from ..numerics.chute_folds import fixed_depth_track
 
-        key = (r, br.index, which)
+        lo, hi = self.setup.q_range
+        others = sorted(self.swept)
+        k = others.index(r)
+        left = others[k - 1] if k > 0 else lo
+        right = others[k + 1] if k + 1 < len(others) else hi
+        key = (r, br.index, which, left, right)
         if key not in self.tracks:
             end = getattr(br, which)
-            lo, hi = self.setup.q_range
-            others = sorted(self.swept)
-            k = others.index(r)
-            left = others[k - 1] if k > 0 else lo
-            right = others[k + 1] if k + 1 < len(others) else hi
             chute = self.setup.chute(self.setup.grid())
             tol = self.setup.case.numerics.tolerance
             qs, mdot, hold = [r], [end.mdot], [end.holdup]

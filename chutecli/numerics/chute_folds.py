@@ -250,6 +250,8 @@ def fixed_depth_track(chute: ChuteTwoParameters, x, p, q0, targets, tol=1e-10, m
     x = np.array(x, dtype=float)
     q = float(q0)
     out = []
+    at_x = None  # F_x at (x, q), kept from the Newton iteration that converged there (the same evaluation)
+    slope = None
     for target in targets:
         target = float(target)
         while q != target:
@@ -259,8 +261,13 @@ def fixed_depth_track(chute: ChuteTwoParameters, x, p, q0, targets, tol=1e-10, m
             ok = False
             while abs(dq) > 1e-6 * (max_dq or abs(target - q0) or 1.0):
                 try:
-                    F, ab, _, Fq = chute.jacobian(x, p, q)
-                    guess = x - dq * banded.solve(ab, chute.bandwidth, Fq)
+                    if slope is None:  # dx/dq at (x, q), the same for every step tried from there
+                        if at_x is None:
+                            at_x = chute.jacobian(x, p, q)[1]
+                        h = chute._h(q)
+                        Fq = (chute.family(q + h).residual(x, p) - chute.family(q - h).residual(x, p)) / (2.0 * h)
+                        slope = banded.solve(at_x, chute.bandwidth, Fq)
+                    guess = x - dq * slope
                     y, qn = guess.copy(), q + dq
                     fam = chute.family(qn)
                     for _ in range(maxiter):
@@ -274,7 +281,7 @@ def fixed_depth_track(chute: ChuteTwoParameters, x, p, q0, targets, tol=1e-10, m
                 except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                     ok = False
                 if ok and state_distance(y, guess) <= jump:
-                    x, q = y, qn
+                    x, q, at_x, slope = y, qn, ab, None
                     break
                 ok = False
                 dq *= 0.5

@@ -257,17 +257,21 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
 
         # Regions at the --regions values: carried from the nearest swept value along the loci where no event
         # lies between (rm.Carrier); a value that cannot be carried is swept (and its untraced folds continued).
+        tracks = {}  # the fixed-depth tracks, shared by every round's Carrier
+
         def carrier():
             return rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
-                              rm.map_events(loci, q_range), exact_at=region_qs)
+                              rm.map_events(loci, q_range), exact_at=region_qs, tracks=tracks)
 
         # New loci bring new events, which may stop a value carried before: again until none is left (the
         # last round only sweeps).
+        carry = None
         for round_ in range(MAP_SEED_ROUNDS + 1):
             carry = carrier()
             more = [q for q in region_qs if q not in sweeps and carry.branches_at(q, exact=True) is None]
             if not more:
-                break
+                break  # nothing new since this Carrier was made: it is the final one (what it carried is kept)
+            carry = None
             note(Step(f"map {case.name}: sweeping {len(more)} values the loci cannot carry to "
                       f"({', '.join(label(q) for q in more)})", 0, len(more)))
             for i, res in ex.map_unordered(rm.initial_sweep, [(setup, q) for q in more]):
@@ -275,7 +279,8 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
             if round_ < MAP_SEED_ROUNDS:
                 for q in more:
                     continue_from(q, rounds=True)
-        carry = carrier()
+        if carry is None:
+            carry = carrier()
 
     start_results = {q: sweeps[q][0] for q in sweeps}
     region_list = []
