@@ -311,3 +311,19 @@ def test_shaded_intervals_between_swept_values_equal_an_ordinary_sweeps(smooth_m
             assert n_map.tolist() == [n_sweep], (theta, f)
         assert mine["mdot_star_min"].min() == pytest.approx(edges[0], rel=1e-4)
         assert mine["mdot_star_max"].max() == pytest.approx(edges[-1], rel=1e-4)
+
+
+@pytest.mark.slow
+def test_map_on_two_workers_equals_the_map_in_one_process(smooth_map):
+    """With --jobs 2 the fixed-depth tracks of the swept branches' boundary ends are computed on the workers,
+    all at once (workflows._map), instead of one by one in the process as the Carrier asks: the same
+    function of the same arguments, so the same regions, shading and stable_states, and the same loci."""
+    import pandas as pd
+
+    two = regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), H_over_d_range=(2.5, 20.0), starts=1, check=6,
+                     grid_points=41, jobs=2)
+    for name in ("map", "regions", "shading", "cusps"):
+        a, b = getattr(smooth_map, name), getattr(two, name)
+        sort = [c for c in ("locus", "theta_deg", "s", "mdot_star_min") if c in a.columns]
+        pd.testing.assert_frame_equal(a.sort_values(sort).reset_index(drop=True),
+                                      b.sort_values(sort).reset_index(drop=True), check_exact=False, rtol=1e-12)

@@ -679,31 +679,34 @@ class Carrier:
             self.matches[key] = None if best is None else best[1:]
         return self.matches[key]
 
-    def _track(self, r, br: StableBranch, which):
-        from ..numerics.chute_folds import fixed_depth_track
-
+    def _neighbours(self, r):
+        """The swept values (or the range's ends) either side of the swept value r: where its tracks go."""
         lo, hi = self.setup.q_range
         others = sorted(self.swept)
         k = others.index(r)
-        left = others[k - 1] if k > 0 else lo
-        right = others[k + 1] if k + 1 < len(others) else hi
+        return (others[k - 1] if k > 0 else lo), (others[k + 1] if k + 1 < len(others) else hi)
+
+    def _track(self, r, br: StableBranch, which):
+        left, right = self._neighbours(r)
         key = (r, br.index, which, left, right)
         if key not in self.tracks:
-            end = getattr(br, which)
-            chute = self.setup.chute(self.setup.grid())
-            tol = self.setup.case.numerics.tolerance
-            qs, mdot, hold = [r], [end.mdot], [end.holdup]
-            for far in (left, right):
-                grid = np.linspace(r, far, max(2, int(np.ceil(abs(far - r) / self.max_dq)) + 1))[1:]
-                extra = [e for e in self.exact_at if min(r, far) < e < max(r, far)]
-                targets = sorted(set(grid.tolist()) | set(extra), key=lambda t: abs(t - r))
-                for q, _, v in fixed_depth_track(chute, end.x, end.p, r, targets, tol, self.max_dq):
-                    qs.append(q)
-                    mdot.append(v["flow_rate"])
-                    hold.append(v["holdup"])
-            qs, first = np.unique(np.array(qs), return_index=True)  # sorted, each value once
-            self.tracks[key] = (qs, np.array(mdot)[first], np.array(hold)[first])
+            self.tracks[key] = boundary_track(self.setup, getattr(br, which), r, left, right, self.exact_at,
+                                              self.max_dq)
         return self.tracks[key]
+
+    def missing_tracks(self):
+        """[(key, arguments of :func:`boundary_track`)] of every track from a boundary end of a swept branch
+        not yet in ``tracks``: to compute them all at once on an executor (most are wanted)."""
+        out = []
+        for r, branches in self.swept.items():
+            left, right = self._neighbours(r)
+            for br in branches:
+                for which in ("low", "high"):
+                    end = getattr(br, which)
+                    key = (r, br.index, which, left, right)
+                    if end.kind == "boundary" and end.x is not None and key not in self.tracks:
+                        out.append((key, (self.setup, end, r, left, right, tuple(self.exact_at), self.max_dq)))
+        return out
 
     def _end_at(self, r, br, which, q, exact):
         """(ṁ*, m_T*, identity) of a branch end carried from r to q, or None; the identity (r, branch, which
@@ -779,6 +782,27 @@ class Carrier:
             (lo, ilo), (hi, ihi) = sorted([(a[0], a[2]), (b[0], b[2])])
             out.append((lo, hi, br.regimes, (ilo, ihi)))
         return out
+
+
+def boundary_track(setup: MapSetup, end: BranchEnd, r, left, right, exact_at, max_dq):
+    """(q, ṁ*, m_T*) along the fixed-depth track of a branch end at the H/d range's boundary, from the swept
+    value r to its neighbours ``left`` and ``right`` (steps ≤ ``max_dq``, and every value of ``exact_at``
+    between), sorted, each q once — a task for the executor."""
+    from ..numerics.chute_folds import fixed_depth_track
+
+    chute = setup.chute(setup.grid())
+    tol = setup.case.numerics.tolerance
+    qs, mdot, hold = [r], [end.mdot], [end.holdup]
+    for far in (left, right):
+        grid = np.linspace(r, far, max(2, int(np.ceil(abs(far - r) / max_dq)) + 1))[1:]
+        extra = [e for e in exact_at if min(r, far) < e < max(r, far)]
+        targets = sorted(set(grid.tolist()) | set(extra), key=lambda t: abs(t - r))
+        for q, _, v in fixed_depth_track(chute, end.x, end.p, r, targets, tol, max_dq):
+            qs.append(q)
+            mdot.append(v["flow_rate"])
+            hold.append(v["holdup"])
+    qs, first = np.unique(np.array(qs), return_index=True)  # sorted, each value once
+    return qs, np.array(mdot)[first], np.array(hold)[first]
 
 
 SHADING_COLUMNS = ["theta_deg", "parameter_value", "mdot_star_min", "mdot_star_max", "stable_states", "edge_low",

@@ -260,8 +260,13 @@ def map(case: Case, theta_deg=None, H_over_d_range=None, vary: str | None = None
         tracks = {}  # the fixed-depth tracks, shared by every round's Carrier
 
         def carrier():
-            return rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
-                              rm.map_events(loci, q_range), exact_at=region_qs, tracks=tracks)
+            c = rm.Carrier(setup, loci, {q: sweeps[q][0].stable_branches for q in sweeps}, conts,
+                           rm.map_events(loci, q_range), exact_at=region_qs, tracks=tracks)
+            if jobs > 1:  # the fixed-depth tracks on the workers, all at once (else one by one, as wanted)
+                missing = c.missing_tracks()
+                for i, res in ex.map_unordered(rm.boundary_track, [args for _, args in missing]):
+                    tracks[missing[i][0]] = res
+            return c
 
         # New loci bring new events, which may stop a value carried before: again until none is left (the
         # last round only sweeps).
