@@ -31,8 +31,8 @@ chutecli's configurations, from the same start, all with the same Newton and
 through :func:`chutecli.numerics.steady.refine` (the call ``chute solve`` makes for
 its refinements; with the kernels one compiled call per configuration):
 ``plain N`` (one uniform grid, N = 41 … 10241) and ``Richardson N`` (Newton on N
-and on 2N − 1, the pair extrapolated; what ``chute solve`` does with N = 321,
-after its 161-point solve), each with Newton tolerance 1e-10 (the default), 1e-8
+and on 2N − 1, the pair extrapolated, N = 11 … 641; what ``chute solve`` does with
+N = 321, after its 161-point solve), each with Newton tolerance 1e-10 (the default), 1e-8
 or 1e-6 (``numerics.tolerance``).  At each target the configuration with the fewest
 grid points, then the loosest tolerance, that meets it is timed (chosen, like
 solve_bvp's tol, with the truth in hand).
@@ -87,7 +87,10 @@ FLOWS = [("smooth", 16.0, 5.0), ("smooth", 16.0, 10.0), ("smooth", 16.0, 20.0),
 TARGETS = (1e-3, 1e-6)
 BVP_TOLS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 PLAIN_N = (41, 81, 161, 321, 641, 1281, 2561, 5121, 10241)
-RICHARDSON_N = (11, 21, 41, 81, 161, 321, 641)
+#: Richardson pairs: finer steps below 81, where the cheapest pair for 1e-3 lies (r16 is within
+#: 1e-3 on all six flows, r13 on three; r21 is 1.8e-4 – 2.8e-4 off).  solve_bvp's ladder needs no
+#: finer steps there: at 1e-3 it sits at its loosest tol (0.1), 2.5e-5 – 7.4e-5 off.
+RICHARDSON_N = (11, 13, 16, 21, 26, 31, 41, 61, 81, 161, 321, 641)
 NAMES = ("holdup", "flow_rate", "slip_velocity")
 #: Newton tolerances (max scaled residual, numerics.tolerance): the package's default, and looser
 #: ones that are enough for 1e-6 and 1e-3 (quadratic convergence: a step fewer per grid).
