@@ -45,8 +45,9 @@ Three forms of every ratio (> 1: chutecli faster), per flow and as the median:
 - *equal true accuracy*: each solver at the cheapest setting within the target
   of the truth (1e-3, 1e-6; for Picard: its own N = 81 fixed point's error).
 
-Timing: the process's CPU time (process_time) and wall clock (perf_counter) of
-each call, repeats alternating the solvers within one process; ratios of the
+Timing: the process's CPU time (process_time) and wall clock (perf_counter) per
+call, each sample the same call repeated until it lasts ≥ 20 ms with the garbage
+collector off (as timeit does), samples alternating the solvers within one process; ratios of the
 median CPU times, of the median wall times and of the minimum wall times.  On a
 loaded machine the wall clock of a call of a few ms is mostly waiting for a
 core, so the CPU-time ratio is the one to read there; on a quiet one they agree.
@@ -57,6 +58,7 @@ imports are never timed.  The load average is recorded before and after.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import platform
@@ -64,8 +66,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from scipy.integrate import simpson, solve_bvp
+# One BLAS thread for every solver, set before numpy loads OpenBLAS: its threads spin for a while
+# after a large call (the compiled Newton's dot products at 2561+ points start them), and that
+# spinning was charged to the next timed call's process CPU time (a numpy-path Richardson 81
+# pair measured 35-46 ms after such calls against 15-22 ms alone, session 10).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+from scipy.integrate import simpson, solve_bvp  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -231,11 +240,30 @@ def picard_run(prm, x0):
     return functionals(picard_state(r, prm), g, prm)
 
 
+#: A timed sample is at least this long (calls repeated, as timeit does): single calls of 1-3 ms
+#: had medians 2-3× their minima in one session-10 run, alternating with the numpy path's calls.
+MIN_SAMPLE_S = 0.02
+
+
 def timed(fn, arg):
-    """((wall, CPU) seconds, result): the process's CPU time is what a loaded machine does not inflate."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = fn(arg)
-    return (time.perf_counter() - t0, time.process_time() - c0), out
+    """((wall, CPU) seconds per call, result): the calls of one sample repeated until it lasts
+    MIN_SAMPLE_S, with the garbage collector off during it (as timeit does); the process's CPU
+    time is what a loaded machine does not inflate.  The solvers are deterministic from their
+    start, so a repeated call does the same work."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        calls = 0
+        t0, c0 = time.perf_counter(), time.process_time()
+        while True:
+            out = fn(arg)
+            calls += 1
+            if time.perf_counter() - t0 >= MIN_SAMPLE_S:
+                break
+        return ((time.perf_counter() - t0) / calls, (time.process_time() - c0) / calls), out
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def kernels(on):
@@ -481,7 +509,7 @@ def main(argv=None):
         "cold_solve_cost": cold,
         "flows": records,
         "environment": {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-                        "cpus": os.cpu_count(), "load_average_before": load_before,
+                        "cpus": os.cpu_count(), "blas_threads": os.environ["OPENBLAS_NUM_THREADS"], "load_average_before": load_before,
                         "load_average_after": os.getloadavg(), "quick": opts.quick,
                         "wall_s": time.perf_counter() - t0},
     }
