@@ -65,6 +65,11 @@ from .branches import crossing, multiplicity_intervals, split_branches
 #: A curve point is re-converged at fixed ln(H/d) where |dp/ds| of its unit tangent is at least this
 #: (the curve moves mostly with the depth there); nearer an H/d turning point, on the normal plane.
 FIXED_DEPTH_SLOPE = 0.3
+#: The fixed-depth fallback of a point the normal-plane corrector finds no state for is taken only
+#: where |dp/ds| is at least this: at an H/d turning point the depth does not fix the state (the
+#: Jacobian at fixed depth is near singular, and the other arm is at the same depth).  The
+#: asymptotic surface's rows that need it have |dp/ds| ≈ 0.115.
+FALLBACK_MIN_SLOPE = 0.05
 
 #: Observed orders accepted before an extrapolation is trusted (the box scheme's is 2).
 ORDER_RANGE = (1.5, 3.0)
@@ -255,7 +260,9 @@ class Level:
             # at least one Newton step, as the corrector takes (it tests convergence after a step): a start
             # already within POINT_TOL is the previous point's state when two rows are the same point (a
             # curve's start and its end on the range boundary); unrefined it was 1.8e-6 off in m_T*
-            res = self._newton_solve(prm, x0, replace(self._newton, tol=0.5 * res.residual_norm))
+            # (not below round-off: a start at ~1e-15 would fail the line search and lose the row)
+            first = self._newton_solve(prm, x0, replace(self._newton, tol=max(0.5 * res.residual_norm, 1e-13)))
+            res = first if first.converged else res
         if not res.converged:
             return None
         return res.x, float(p), res.iterations
@@ -450,7 +457,7 @@ class _Extrapolator:
         self._finest = {}
         self.counts = {"points": 0, "points_extrapolated": 0, "events": 0, "events_extrapolated": 0,
                        "jumps": 0, "jumps_extrapolated": 0, "points_third_grid": 0, "events_third_grid": 0,
-                       "jumps_third_grid": 0}
+                       "jumps_third_grid": 0, "points_at_depth": 0}
         self.reasons = []
 
     def finest(self, points=False):
@@ -500,14 +507,17 @@ class _Extrapolator:
         """(:meth:`_carried` on ``level``, fixed) where ``fixed`` says the state is the one at the point's
         depth: the undamped corrector on the normal plane found none from any start, and damped Newton
         at fixed depth did (:meth:`Level.at_depth`).  Where the curve is not near an H/d turning point
-        that is as good a parametrisation of the curve, but another one: a row solved so keeps it on
+        that is as good a parametrisation of the curve (not within |dp/ds| < FALLBACK_MIN_SLOPE of
+        one: there the row is flagged instead), but another one: a row solved so keeps it on
         every grid (the order check, the third grid).  On the asymptotic surface's clustered grids
         (smooth 16°, H/d 26.5–30, |dp/ds| 0.115) the corrector failed from the carried point at 40 of
         86 points on 321 and at 67 on 641 nodes, Newton at fixed depth converged at each in 3–9 steps."""
         r = self._carried(level, pt, shifts)
-        if r is not None or Level.at_fixed_depth(pt):
+        if r is not None or Level.at_fixed_depth(pt) or abs(pt.tangent_p) < FALLBACK_MIN_SLOPE:
             return r, False
         r = self._carried(level, pt, shifts, fixed_depth=True)
+        if r is not None:
+            self.counts["points_at_depth"] += 1
         return r, r is not None
 
     def curve(self, k, curve):
@@ -568,8 +578,13 @@ class _Extrapolator:
                     # the (2n − 1)-point state again at the point's depth, so that the three grids share it
                     x_f = carry(pt.x, grid, self.fine_points.grid)
                     r_f = self.fine_points.carried(pt, grid, shift=(r_fine[0] - x_f, 0.0), fixed_depth=True)
-                    fine = None if r_f is None else self.fine_points.quantities(r_f[0], r_f[1])
-                    r = r if fine is not None else None
+                    if r_f is None:
+                        # keep the normal-plane (2n − 1)-point values: flagged, never None
+                        out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
+                        self.reasons.append(f"{where}: no state at its depth on the {self.fine.n_points}-point "
+                                            f"grid (values of N = {self.fine.n_points})")
+                        continue
+                    fine = self.fine_points.quantities(r_f[0], r_f[1])
             if r is None:
                 out[row_key(k, pt.s)] = (fine, False, self.grids(self.fine))
                 self.reasons.append(f"{where}: no state on the {ff.n_points}-point grid close by "
