@@ -366,7 +366,8 @@ def test_seeded_trace_equals_the_trace_with_the_scan(smooth_case):
     """A trace seeded from a nearby set's curves (no scan) against one with the scan at the same set,
     bundled data, 16° and 17°, two sets 0.01 of the bounds apart (the fit's Jacobians and profiles):
     the same seeds at the same depths followed by the same continuation, so the same nodes: the
-    residuals agree to round-off (found 1e-13; bound 1e-9, a tenth of the corrector tolerance) and
+    residuals (in error bars) agree to round-off (found 1e-13; bound 1e-9 error bars, room for round-off
+    and far below the 1e-2 error bars a fit resolves) and
     the branch structure is the same.  From the case's own values (φ′ 0.25, e_w 0.91: 17° has 15
     branches there, 5 at the other set) the structure differs, and the seeded trace says so (found:
     a seed that no longer converges at its depth)."""

@@ -317,7 +317,8 @@ def test_shaded_intervals_between_swept_values_equal_an_ordinary_sweeps(smooth_m
 def test_map_on_two_workers_equals_the_map_in_one_process(smooth_map):
     """With --jobs 2 the fixed-depth tracks of the swept branches' boundary ends are computed on the workers,
     all at once (workflows._map), instead of one by one in the process as the Carrier asks: the same
-    function of the same arguments, so the same regions, shading and stable_states, and the same loci."""
+    function of the same arguments, so the same regions, shading and stable_states, and the same loci (to 1e-12
+    relative: identical is expected, and only that bound is asserted)."""
     import pandas as pd
 
     two = regime_map(load_case(SMOOTH), theta_deg=(15.0, 16.1), H_over_d_range=(2.5, 20.0), starts=1, check=6,

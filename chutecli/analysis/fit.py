@@ -20,10 +20,11 @@ scan is traced in full too, but from that set's curves (``seeded=True``, the
 default: :func:`local_curves.trace_seeded`, each curve's seed state corrected at
 its depth and followed by the same continuation, no scan, about half the cost),
 accepted only with the same branch structure (else traced with the scan); the
-answer's χ² is always from a trace with the scan.  Measured (benchmarks/fit_cpu.py, bundled
-fit, one process, main alongside, load 8-12): 144 s CPU against 180 s, the local runs and
-profiles a third cheaper, the same answer to 12 digits; the design stage (18 sets far apart,
-traced with the scan) is untouched and is now the largest stage.  The rest of this paragraph is
+answer's χ² is always from a trace with the scan, but the Jacobian and the profile intervals'
+sets are seeded traces (a curve born between two sets within the radius is not seen there).
+Why: the local runs and profiles cost a third less CPU with the same answer (the numbers are in
+benchmarks/README.md); wall time of ``--jobs 2`` barely moves (the design stage, 18 sets traced
+with the scan, is untouched and is the largest stage).  The rest of this paragraph is
 the opt-in ``warm=True`` (which turns ``seeded`` off): a set traced in full
 becomes a *reference*.  A set within ``local_curves.RADIUS`` of a
 reference (the finite-difference perturbations, small steps, the profiles) is

@@ -694,7 +694,7 @@ def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overr
 # ---------------------------------------------------------------------------
 
 #: A parameter set this close (max norm, unit box) to a set traced with the scan is traced from that
-#: set's curves (:func:`trace_seeded`): ~3 standard errors of φ′ on the bundled data, what the
+#: set's curves (:func:`trace_seeded`): ~6 standard errors of φ′ (3 half-widths of its 95 % interval) on the bundled data, what the
 #: Jacobians, the profiles and the last steps of a local run need.
 SEEDED_RADIUS = 0.05
 
