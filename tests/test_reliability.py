@@ -209,12 +209,17 @@ def test_a_huge_case_file_is_refused_before_it_is_read(tmp_path):
 # 7. A killed sweep leaves no process and, after the next run, no temporary folder -----------------------
 
 def _marked_processes(mark: str) -> list[int]:
+    """The live processes started with ``CHUTECLI_TEST_MARK=mark``, except the first run's detached
+    kernel compiler (``chutecli.warm_kernels --background``): on a cold numba cache (a fresh install, as
+    in `.ci/run`) the sweep starts it on purpose to outlive the run and fill the cache for the next."""
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
             if f"CHUTECLI_TEST_MARK={mark}".encode() in (entry / "environ").read_bytes().split(b"\0"):
+                if b"chutecli.warm_kernels" in (entry / "cmdline").read_bytes().split(b"\0"):
+                    continue
                 pids.append(int(entry.name))
         except OSError:
             continue
@@ -239,7 +244,8 @@ def test_sigkill_during_a_parallel_sweep_leaves_no_process_and_the_next_run_no_d
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
         time.sleep(5.0)
-        assert _marked_processes(mark) == []
+        left = _marked_processes(mark)
+        assert left == [], [Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ")[:300] for p in left]
     finally:
         for pid in _marked_processes(mark):
             os.kill(pid, signal.SIGKILL)
