@@ -676,16 +676,8 @@ def trace_with_sensitivities(case, theta_deg, H_over_d_range, grid_points, overr
 
     Returns (lite result or None, branches or None (unless ``keep_branches``), J at this inclination).
     """
-    from ..case import apply_overrides
-
     res, branches = trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides, seed_depths, trace_options)
-    J = None
-    if res is not None and perturbed:
-        try:
-            J = branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
-                                     branches, points, perturbed, steps, grid_points, delta)[2]
-        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
-            J = None
+    J = _sensitivities(case, theta_deg, res, branches, points, perturbed, steps, grid_points, delta, overrides)
     return res, (branches if keep_branches else None), J
 
 
@@ -780,8 +772,6 @@ def trace_for_fit_seeded(case, theta_deg, H_over_d_range, grid_points, overrides
     Returns (lite result or None, the skeleton of a trace with the scan (None after a seeded one),
     J at this inclination or None, how: ``"seeded"``, ``"scan"`` or ``"scan: <why the seeded one failed>"``).
     """
-    from ..case import apply_overrides
-
     how = "scan"
     res = branches = None
     if skeleton is not None:
@@ -794,12 +784,20 @@ def trace_for_fit_seeded(case, theta_deg, H_over_d_range, grid_points, overrides
     if how != "seeded":
         res, branches = trace_for_fit(case, theta_deg, H_over_d_range, grid_points, overrides, seed_depths,
                                       trace_options)
-    J = None
-    if res is not None and perturbed:
-        try:
-            J = branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
-                                     branches, points, perturbed, steps, grid_points, delta)[2]
-        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
-            J = None
+    J = _sensitivities(case, theta_deg, res, branches, points, perturbed, steps, grid_points, delta, overrides)
     sk = skeleton_of(branches) if (how != "seeded" and branches) else None
     return res, sk, J, how
+
+
+def _sensitivities(case, theta_deg, res, branches, points, perturbed, steps, grid_points, delta, overrides):
+    """J at this inclination from the traced branches (:func:`branch_sensitivities`), or None where
+    there is no trace or the derivative cannot be taken (the caller then differences)."""
+    if res is None or not perturbed:
+        return None
+    from ..case import apply_overrides
+
+    try:
+        return branch_sensitivities(apply_overrides(case, list(overrides)) if overrides else case, theta_deg, res,
+                                    branches, points, perturbed, steps, grid_points, delta)[2]
+    except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError, KeyError):
+        return None
